@@ -1,0 +1,134 @@
+"""Build every model in models/ into an FMI 2.0 Co-Simulation FMU in fmus/ with pythonfmu.
+
+    python build.py            build what changed
+    python build.py --force    rebuild everything
+
+A model is a file in models/ that defines a subclass of ``ServoSlave``. Each FMU packs its model
+module, the shared glue and the local modules the model imports. An FMU is rebuilt only when
+the hash of everything that goes into it changes (recorded in fmus/.build-hashes.json). Every
+FMU is validated with fmpy after it is built; a problem stops the build.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+MODELS = ROOT / "models"
+FMUS = ROOT / "fmus"
+NATIVE_BUILD = ROOT / "build" / "native"
+HASHES = FMUS / ".build-hashes.json"
+
+
+def model_scripts() -> list[Path]:
+    """The model files: those defining a class derived from ServoSlave."""
+    scripts = []
+    for path in sorted(MODELS.glob("*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        if any(isinstance(node, ast.ClassDef)
+               and any(getattr(base, "id", None) == "ServoSlave" for base in node.bases)
+               for node in tree.body):
+            scripts.append(path)
+    return scripts
+
+
+def model_class_name(script: Path) -> str:
+    tree = ast.parse(script.read_text())
+    return next(node.name for node in tree.body if isinstance(node, ast.ClassDef)
+                and any(getattr(base, "id", None) == "ServoSlave" for base in node.bases))
+
+
+def local_imports(script: Path) -> list[Path]:
+    """Modules of models/ that the script imports, directly or through each other."""
+    found: list[Path] = []
+    pending = [script]
+    while pending:
+        tree = ast.parse(pending.pop().read_text())
+        for node in ast.walk(tree):
+            names = ([alias.name for alias in node.names] if isinstance(node, ast.Import)
+                     else [node.module] if isinstance(node, ast.ImportFrom) and node.module
+                     else [])
+            for name in names:
+                candidate = MODELS / f"{name}.py"
+                if candidate.exists() and candidate not in found and candidate != script:
+                    found.append(candidate)
+                    pending.append(candidate)
+    return sorted(found)
+
+
+def _export_layer():
+    """The package's own FMI export layer (fmi_export/), if present."""
+    try:
+        sys.path.insert(0, str(ROOT))
+        import fmi_export
+    except ImportError:
+        return None
+    finally:
+        sys.path.remove(str(ROOT))
+    return fmi_export
+
+
+def content_hash(script: Path, extra: list[Path]) -> str:
+    import pythonfmu
+
+    digest = hashlib.sha256(pythonfmu.__version__.encode())
+    layer_sources = sorted((ROOT / "fmi_export").rglob("*")) if (ROOT / "fmi_export").exists() else []
+    for path in [Path(__file__), script, *extra, *layer_sources]:
+        if path.is_file() and "__pycache__" not in path.parts:
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def build_one(script: Path, layer) -> Path:
+    from fmpy.validation import validate_fmu
+    from pythonfmu import FmuBuilder
+
+    sys.path.insert(0, str(MODELS))
+    try:
+        fmu = FmuBuilder.build_FMU(script, dest=FMUS, project_files=local_imports(script),
+                                   needsExecutionTool="true")
+    finally:
+        sys.path.remove(str(MODELS))
+    if layer is not None:
+        layer.repair_fmu(fmu, NATIVE_BUILD)
+    problems = validate_fmu(str(fmu))
+    if problems:
+        fmu.unlink()
+        raise SystemExit(f"build.py: {fmu.name} is not valid:\n  " + "\n  ".join(problems))
+    return fmu
+
+
+def build(force: bool = False) -> list[Path]:
+    """Build the FMUs whose inputs changed; returns the paths of all FMUs."""
+    FMUS.mkdir(exist_ok=True)
+    hashes = json.loads(HASHES.read_text()) if HASHES.exists() else {}
+    layer = _export_layer()
+    fmus = []
+    for script in model_scripts():
+        name = model_class_name(script)
+        target = FMUS / f"{name}.fmu"
+        digest = content_hash(script, local_imports(script))
+        if force or not target.exists() or hashes.get(name) != digest:
+            print(f"building {target.relative_to(ROOT)}")
+            build_one(script, layer)
+            hashes[name] = digest
+            HASHES.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
+        fmus.append(target)
+    return fmus
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--force", action="store_true", help="rebuild every FMU")
+    args = parser.parse_args()
+    fmus = build(force=args.force)
+    print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/")
+
+
+if __name__ == "__main__":
+    main()

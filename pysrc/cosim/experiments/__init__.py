@@ -1,0 +1,1 @@
+"""One module per paper: a short script of what the paper did, writing a report."""

@@ -1,0 +1,118 @@
+"""The master: feedthrough ordering equals the discrete loop in numpy; wiring errors; cleanup."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from cosim.master import SimulationError, simulate
+from cosim.system import Component, System, WiringError, evaluation_order
+
+
+def rc_loop(fmu_dir, **controller):
+    return System(
+        components={"ref": Component(fmu_dir / "PeriodicReference.fmu"),
+                    "ctrl": Component(fmu_dir / "RepetitiveController.fmu", controller),
+                    "plant": Component(fmu_dir / "TwoMassPlant.fmu")},
+        connections=[("ref.r", "ctrl.r"), ("plant.x1", "ctrl.y"), ("ctrl.u", "plant.u")])
+
+
+def numpy_rc_loop(steps, h=1e-3, m1=2.5, m2=2.3449, k1=196.0, k2=196.0, k3=784.0, M=5.59,
+                  b0=75637.5, b1=-75000.0, g=0.01559, p=0.9844, c2=1000.0, N=2000):
+    """The same closed loop written directly: ZOH plant from expm, controller difference equations."""
+    A = np.array([[0, 1, 0, 0], [-(k1 + k2) / m1, 0, k2 / m1, 0],
+                  [0, 0, 0, 1], [k2 / m2, 0, -(k2 + k3) / m2, 0]])
+    augmented = np.zeros((5, 5))
+    augmented[:4, :4], augmented[1, 4] = A, M / m1
+    Phi = expm(augmented * h)
+    Ad, Bd = Phi[:4, :4], Phi[:4, 4]
+    x = np.zeros(4)
+    v = np.zeros(steps + 1 + N)      # v[k + N] holds v(k); v(k) = 0 for k < 0
+    qf, e_prev = 0.0, 0.0            # (q f)(k) and e(k-1)
+    y, u = np.zeros(steps + 1), np.zeros(steps + 1)
+    w0 = 2 * np.pi / 2.0
+    for k in range(steps + 1):
+        t = k * h
+        r = np.sin(w0 * t) + 0.4 * (np.sin(2 * w0 * t) + np.cos(2 * w0 * t))
+        e = r - x[0]
+        w = v[k]                      # v(k - N)
+        u[k] = b0 * e + b1 * e_prev + w
+        y[k] = x[0]
+        v[k + N] = qf + c2 * e
+        qf = p * qf + g * (e + w)
+        e_prev = e
+        x = Ad @ x + Bd * u[k]
+    return y, u
+
+
+def test_fmu_loop_equals_numpy_loop_over_ten_periods(fmu_dir):
+    result = simulate(rc_loop(fmu_dir), stop_time=20.0)
+    y, u = numpy_rc_loop(20000)
+    assert np.max(np.abs(result["plant.x1"] - y)) < 1e-9
+    assert np.max(np.abs(result["ctrl.u"] - u)) / np.max(np.abs(u)) < 1e-9
+
+
+def test_feedthrough_order_reads_reference_and_plant_before_controller(fmu_dir):
+    order = [str(p) for p in evaluation_order(rc_loop(fmu_dir))]
+    assert order.index("ref.r") < order.index("ctrl.u")
+    assert order.index("plant.x1") < order.index("ctrl.u")
+
+
+def test_algebraic_loop_is_refused_with_its_variables(fmu_dir):
+    two_controllers = System(
+        components={"a": Component(fmu_dir / "RepetitiveController.fmu"),
+                    "b": Component(fmu_dir / "RepetitiveController.fmu")},
+        connections=[("a.u", "b.y"), ("b.u", "a.y")])
+    with pytest.raises(WiringError, match=r"algebraic loop.*a\.u -> b\.y -> b\.u -> a\.y -> a\.u"):
+        simulate(two_controllers, 1.0)
+
+
+def test_connection_to_missing_variable_lists_the_variables(fmu_dir):
+    system = rc_loop(fmu_dir)
+    bad = System(system.components, [("ref.r", "ctrl.reference")])
+    with pytest.raises(WiringError, match=r"ctrl has no variable 'reference'.*r, y, u, e"):
+        simulate(bad, 1.0)
+
+
+def test_output_to_output_connection_is_refused(fmu_dir):
+    system = rc_loop(fmu_dir)
+    with pytest.raises(WiringError, match="ctrl.u is a output, not an input|not an input"):
+        simulate(System(system.components, [("ref.r", "ctrl.u")]), 1.0)
+
+
+def test_unknown_parameter_names_the_allowed_ones(fmu_dir):
+    with pytest.raises(WiringError, match=r"no parameter 'mass1'.*m1, m2"):
+        simulate(System({"plant": Component(fmu_dir / "TwoMassPlant.fmu", {"mass1": 1.0})}, []), 0.01)
+
+
+@pytest.mark.parametrize("name, value, expected", [
+    ("m1", -1.0, r"m1 = -1 kg is out of range; allowed: \(0, inf\] kg"),
+    ("m2", 0.0, r"m2 = 0 kg is out of range"),
+    ("k2", -5.0, r"k2 = -5 N/m is out of range; allowed: \[0, inf\]"),
+    ("M", float("nan"), r"M = nan is not finite"),
+])
+def test_bad_plant_parameter_names_the_component_variable_and_range(fmu_dir, name, value, expected):
+    system = System({"plant": Component(fmu_dir / "TwoMassPlant.fmu", {name: value})}, [])
+    with pytest.raises(SimulationError, match=r"plant: fmi2SetReal\(" + name + r" = .*" + expected):
+        simulate(system, 0.01)
+
+
+def test_period_below_one_sample_is_refused(fmu_dir):
+    with pytest.raises(SimulationError, match=r"ctrl: fmi2SetInteger\(N = 0\).*N = 0 .*out of range"):
+        simulate(rc_loop(fmu_dir, N=0), 0.01)
+
+
+def test_non_finite_signal_is_refused_with_the_time(fmu_dir):
+    # An absurd PD gain makes the loop diverge; the plant refuses the first non-finite input.
+    with pytest.raises(SimulationError, match=r"fmi2SetReal\(.*\) returned (Error|Fatal) at t = .* s: .* is not finite"):
+        simulate(rc_loop(fmu_dir, c1_b0=-1e300, c1_b1=0.0, repetitive=False), 5.0)
+
+
+def test_swapping_the_controller_is_one_entry(fmu_dir):
+    system = rc_loop(fmu_dir)
+    lq = system.replace("ctrl", Component(fmu_dir / "LQController.fmu"), connections=[
+        ("ref.r", "ctrl.r"), ("plant.x1", "ctrl.x1"), ("plant.v1", "ctrl.v1"),
+        ("plant.x2", "ctrl.x2"), ("plant.v2", "ctrl.v2"), ("ctrl.u", "plant.u")])
+    result = simulate(lq, 2.0)
+    assert "ctrl.u" in result.names and np.all(np.isfinite(result["plant.x1"]))
+    assert np.max(np.abs(result["plant.x1"])) > 0.1
