@@ -69,7 +69,7 @@ def _export_layer():
         return None
     finally:
         sys.path.remove(str(ROOT))
-    return fmi_export
+    return fmi_export if hasattr(fmi_export, "repair_fmu") else None
 
 
 def content_hash(script: Path, extra: list[Path]) -> str:

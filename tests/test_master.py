@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from cosim.master import SimulationError, simulate
+from cosim.numpy_loops import repetitive_loop
 from cosim.system import Component, System, WiringError, evaluation_order
 
 
@@ -17,37 +17,9 @@ def rc_loop(fmu_dir, **controller):
         connections=[("ref.r", "ctrl.r"), ("plant.x1", "ctrl.y"), ("ctrl.u", "plant.u")])
 
 
-def numpy_rc_loop(steps, h=1e-3, m1=2.5, m2=2.3449, k1=196.0, k2=196.0, k3=784.0, M=5.59,
-                  b0=75637.5, b1=-75000.0, g=0.01559, p=0.9844, c2=1000.0, N=2000):
-    """The same closed loop written directly: ZOH plant from expm, controller difference equations."""
-    A = np.array([[0, 1, 0, 0], [-(k1 + k2) / m1, 0, k2 / m1, 0],
-                  [0, 0, 0, 1], [k2 / m2, 0, -(k2 + k3) / m2, 0]])
-    augmented = np.zeros((5, 5))
-    augmented[:4, :4], augmented[1, 4] = A, M / m1
-    Phi = expm(augmented * h)
-    Ad, Bd = Phi[:4, :4], Phi[:4, 4]
-    x = np.zeros(4)
-    v = np.zeros(steps + 1 + N)      # v[k + N] holds v(k); v(k) = 0 for k < 0
-    qf, e_prev = 0.0, 0.0            # (q f)(k) and e(k-1)
-    y, u = np.zeros(steps + 1), np.zeros(steps + 1)
-    w0 = 2 * np.pi / 2.0
-    for k in range(steps + 1):
-        t = k * h
-        r = np.sin(w0 * t) + 0.4 * (np.sin(2 * w0 * t) + np.cos(2 * w0 * t))
-        e = r - x[0]
-        w = v[k]                      # v(k - N)
-        u[k] = b0 * e + b1 * e_prev + w
-        y[k] = x[0]
-        v[k + N] = qf + c2 * e
-        qf = p * qf + g * (e + w)
-        e_prev = e
-        x = Ad @ x + Bd * u[k]
-    return y, u
-
-
 def test_fmu_loop_equals_numpy_loop_over_ten_periods(fmu_dir):
     result = simulate(rc_loop(fmu_dir), stop_time=20.0)
-    y, u = numpy_rc_loop(20000)
+    y, u = repetitive_loop(20000)
     assert np.max(np.abs(result["plant.x1"] - y)) < 1e-9
     assert np.max(np.abs(result["ctrl.u"] - u)) / np.max(np.abs(u)) < 1e-9
 

@@ -194,10 +194,12 @@ def _plan(system: System, instances: dict[str, Instance]):
     return transfers, [str(output) for output in order]
 
 
-def simulate(system: System, stop_time: float, start_time: float = 0.0) -> Result:
+def simulate(system: System, stop_time: float, start_time: float = 0.0, timing: bool = False) -> Result:
     """Run the system from start_time to stop_time (s) at its fixed step; record every output.
 
     Returns a Result with the outputs at t_0 ... t_n (n = round((stop - start) / step)).
+    timing: also measure the seconds spent inside each instance's get, set and doStep calls
+    (``result.timing["calls"]``); the timer's own cost then counts as the master's.
     Raises WiringError for a bad system and SimulationError when an FMU refuses a call.
     """
     if not system.step > 0:
@@ -214,19 +216,34 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0) -> Resul
         transfers, names = _plan(system, instances)
         for instance in instances.values():
             instance.initialize(start_time, stop_time)
-        return _run(system, instances, transfers, names, n_steps, start_time)
+        return _run(system, instances, transfers, names, n_steps, start_time, timing)
     finally:
         for instance in reversed(list(instances.values())):
             instance.close()
 
 
-def _run(system, instances, transfers, names, n_steps, start_time) -> Result:
+def _timed(function, seconds: dict, key: str):
+    def call(*args):
+        started = clock.perf_counter()
+        status = function(*args)
+        seconds[key] += clock.perf_counter() - started
+        return status
+    return call
+
+
+def _run(system, instances, transfers, names, n_steps, start_time, timing) -> Result:
     h = system.step
     values = np.zeros(len(names))
     record = np.empty((n_steps + 1, len(names)))
-    stepping = [(inst, inst._raw["fmi2DoStep"], inst.component) for inst in instances.values()]
-    calls = [(t, t.function, t.instance.component, t.vrs, len(t.names), t.buffer, t.array, t.slots,
-              t.call == "get") for t in transfers]
+    seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
+
+    def wrap(function, instance, kind):
+        return _timed(function, seconds, f"{instance.name}.{kind}") if timing else function
+
+    stepping = [(inst, wrap(inst._raw["fmi2DoStep"], inst, "doStep"), inst.component)
+                for inst in instances.values()]
+    calls = [(t, wrap(t.function, t.instance, t.call), t.instance.component, t.vrs, len(t.names),
+              t.buffer, t.array, t.slots, t.call == "get") for t in transfers]
     started = clock.perf_counter()
     for k in range(n_steps + 1):
         t = start_time + k * h
@@ -251,4 +268,5 @@ def _run(system, instances, transfers, names, n_steps, start_time) -> Result:
                 instance.check("fmi2DoStep", status)
     wall = clock.perf_counter() - started
     time = start_time + h * np.arange(n_steps + 1)
-    return Result(time, names, record, timing={"wall_s": wall, "steps": n_steps})
+    return Result(time, names, record, timing={"wall_s": wall, "steps": n_steps,
+                                               **({"calls": seconds} if timing else {})})
