@@ -1,0 +1,72 @@
+"""The ``cosim`` command.
+
+    cosim run rc [--controller lq] [--out DIR]     paper 000 (or its loop with another controller)
+    cosim run all [--out DIR]                      every experiment, each in DIR/<name>/
+    cosim list                                     the experiments and controllers
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import report
+from .loops import TWO_MASS_CONTROLLERS, fmu_dir
+from .master import SimulationError
+from .system import WiringError
+
+
+def _experiments():
+    from .experiments import rc
+
+    return {"rc": rc}
+
+
+def run_experiment(name: str, out_dir: Path, controller: str | None = None) -> list[report.Row]:
+    """Run one experiment, write its report into out_dir, print its table; returns its rows."""
+    module = _experiments()[name]
+    rows, text, figure_names = (module.run(out_dir, controller) if controller
+                                else module.run(out_dir))
+    report.write_report(out_dir, name, rows, text, figure_names)
+    report.print_table(name, rows)
+    print(f"report: {out_dir / 'report.md'}")
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="cosim", description="servo-fmu co-simulation experiments")
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run an experiment and write its report")
+    run.add_argument("experiment", help="an experiment name (see `cosim list`) or `all`")
+    run.add_argument("--out", type=Path, default=Path("out"), help="output directory (default out/)")
+    run.add_argument("--controller", help="swap the loop's controller FMU (rc: rc, pd, lq)")
+    commands.add_parser("list", help="list the experiments and controllers")
+    args = parser.parse_args(argv)
+
+    experiments = _experiments()
+    if args.command == "list":
+        print("experiments:", ", ".join(experiments))
+        print("controllers of the rc loop:", ", ".join(TWO_MASS_CONTROLLERS))
+        return 0
+    if args.experiment != "all" and args.experiment not in experiments:
+        parser.error(f"unknown experiment {args.experiment!r}; choose one of: "
+                     f"{', '.join(experiments)}, all")
+    if args.controller is not None and args.controller not in TWO_MASS_CONTROLLERS:
+        parser.error(f"unknown controller {args.controller!r}; choose one of: "
+                     f"{', '.join(TWO_MASS_CONTROLLERS)}")
+    if not any(fmu_dir().glob("*.fmu")):
+        print(f"cosim: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
+        return 2
+    names = list(experiments) if args.experiment == "all" else [args.experiment]
+    try:
+        for name in names:
+            out_dir = args.out / name if args.experiment == "all" else args.out
+            run_experiment(name, out_dir, args.controller)
+    except (SimulationError, WiringError) as error:
+        print(f"cosim: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
