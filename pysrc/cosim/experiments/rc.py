@@ -1,0 +1,174 @@
+"""Paper 000: repetitive control of the two-mass-spring plant, against LQ control.
+
+What the paper did, in order: the plant of Table 1 at T = 1 ms; the repetitive controller of
+Fig. 2 tracking the periodic reference of eq. 27 (Fig. 4); the same with masses and springs
+20 % lower (Fig. 5); LQ control with Q = diag[2000, 0, 0, 10], R = 0.02 and a prefilter (Fig. 6).
+We add what the paper leaves out: the plain PD loop (the repetitive path off), the motor
+driver's +/-5 V limit, and the LQ design computed from Table 1 next to the printed gains.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import figures, metrics
+from ..design import lq, paper000, table1_readings, two_mass
+from ..loops import two_mass_loop
+from ..master import simulate
+from ..report import Row
+
+PERIOD_S = 2.0          # L of eq. 27
+STEP_S = 1e-3           # T
+PERIODS = 10
+SAMPLES = int(round(PERIOD_S / STEP_S))
+DRIVER_LIMIT_V = 5.0    # the motor driver's input range, +/-5 V
+# Parameter sets co-simulated: Table 1 as printed, and the reading of Table 1 that reproduces
+# both the printed Phi_p and the printed K (table1_readings); the other readings get design rows.
+SIMULATED_SETS = ("table1", "coupling_spring_784_m2_2p34")
+
+
+@dataclass
+class Run:
+    """One co-simulated tracking run and its per-period metrics."""
+
+    label: str
+    time: np.ndarray
+    reference: np.ndarray
+    output: np.ndarray
+    voltage: np.ndarray
+    rms: np.ndarray
+    max: np.ndarray
+
+
+def track(label: str, controller: str, out_dir: Path, plant: dict | None = None,
+          controller_parameters: dict | None = None) -> Run:
+    """Co-simulate 10 periods of eq. 27 with one controller; save the trajectories as CSV."""
+    system = two_mass_loop(controller, plant=plant, controller_parameters=controller_parameters)
+    result = simulate(system, stop_time=PERIODS * PERIOD_S)
+    result.to_csv(out_dir / f"{label}.csv")
+    error = result["ref.r"] - result["plant.x1"]
+    rms, peak = metrics.per_period(error[:-1], SAMPLES)
+    return Run(label, result.time, result["ref.r"], result["plant.x1"], result["plant.u_applied"],
+               rms, peak)
+
+
+def plant_parameters(params: dict) -> dict:
+    """TwoMassPlant FMU parameters from a design parameter dict."""
+    return {name: float(params[name]) for name in two_mass.PARAMETER_NAMES}
+
+
+def scaled(params: dict, factor: float) -> dict:
+    """Masses and springs times factor (the robustness case of Fig. 5 is 0.8)."""
+    return {**params, **{n: params[n] * factor for n in ("m1", "m2", "k1", "k2", "k3")}}
+
+
+def tracking_rows(prefix: str, run: Run, note: str = "") -> list[Row]:
+    reduction = run.rms[0] / run.rms[-1]
+    return [
+        Row(f"{prefix}.rms_error.period1", "m", None, float(run.rms[0]), "", note),
+        Row(f"{prefix}.rms_error.period2", "m", None, float(run.rms[1]),
+            f"{run.rms[0] / run.rms[1]:.1f}x below period 1", note),
+        Row(f"{prefix}.rms_error.period10", "m", None, float(run.rms[-1]),
+            f"{reduction:.1f}x below period 1", note),
+        Row(f"{prefix}.max_error.period10", "m", None, float(run.max[-1]), "", note),
+        Row(f"{prefix}.peak_voltage", "V", None, metrics.peak_abs(run.voltage),
+            "exceeds the +/-5 V driver" if metrics.peak_abs(run.voltage) > DRIVER_LIMIT_V
+            else "within the +/-5 V driver", "the paper ignores the driver limit"),
+    ]
+
+
+def lag_ms(run: Run) -> float:
+    last = slice(len(run.time) - 1 - SAMPLES, len(run.time) - 1)
+    return 1e3 * metrics.periodic_lag(run.reference[last], run.output[last], STEP_S)
+
+
+def run(out_dir: Path, controller: str | None = None) -> tuple[list[Row], str, list[str]]:
+    """The whole experiment, or, with ``controller``, only its tracking runs with that controller."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if controller is not None:
+        return _swapped(out_dir, controller)
+    rows: list[Row] = []
+    series: dict[str, np.ndarray] = {}
+    written: list[str] = []
+    for set_name, params in table1_readings.READINGS.items():
+        name = None if set_name == "table1" else set_name
+        rows += paper000.design_rows(params, name)
+        if set_name in SIMULATED_SETS:
+            rows += _tracking(out_dir, name, params, series, written)
+    figures.per_period_figure(out_dir / "error_per_period.png", series)
+    written.append("error_per_period.png")
+    return rows, _TEXT, written
+
+
+def _tracking(out_dir, set_name, params, series, written) -> list[Row]:
+    """Co-simulated rows of one plant set: RC nominal and -20 %, PD alone, limited, LQ twice."""
+    rc = "rc" if set_name is None else f"rc.{set_name}"
+    lqp = "lq" if set_name is None else f"lq.{set_name}"
+    label = "Table 1" if set_name is None else set_name
+    plant = plant_parameters(params)
+    runs = {
+        rc: track(f"{rc}.nominal", "rc", out_dir, plant),
+        f"{rc}.robust": track(f"{rc}.robust", "rc", out_dir, plant_parameters(scaled(params, 0.8))),
+        f"{rc}.pd_only": track(f"{rc}.pd_only", "pd", out_dir, plant),
+        f"{rc}.limited": track(f"{rc}.limited", "rc", out_dir,
+                               {**plant, "limit_enabled": True, "u_max": DRIVER_LIMIT_V}),
+    }
+    notes = {rc: f"plant set {label}", f"{rc}.robust": "masses and springs -20 %",
+             f"{rc}.pd_only": "repetitive path off: C1 feedback alone",
+             f"{rc}.limited": "plant input clipped to +/-5 V"}
+    sys = two_mass.continuous_plant(params)
+    K = np.ravel(lq.lq_gain(sys)[0])
+    gains = {lqp: (K, lq.prefilter_gain(sys, K)),
+             f"{lqp}.printed_gains": (lq.PRINTED_K, lq.PRINTED_NBAR)}
+    for prefix, (gain, nbar) in gains.items():
+        parameters = {"K1": gain[0], "K2": gain[1], "K3": gain[2], "K4": gain[3], "Nbar": nbar}
+        runs[prefix] = track(prefix, "lq", out_dir, plant, {k: float(v) for k, v in parameters.items()})
+        notes[prefix] = ("LQ designed from this plant (continuous lqr)" if prefix == lqp
+                         else "LQ with the printed K and Nbar = 721.03")
+    rows: list[Row] = []
+    for prefix, run_ in runs.items():
+        rows += tracking_rows(prefix, run_, notes[prefix])
+    for prefix in gains:
+        lag = lag_ms(runs[prefix])
+        rows.append(Row(f"{prefix}.lag", "ms", None, lag, "visible lag (Fig. 6)" if lag > 10 else "",
+                        "delay of x1 behind r in period 10 (circular cross-correlation)"))
+    rows.append(Row(f"{rc}.lag", "ms", None, lag_ms(runs[rc]), "", "the repetitive loop, for comparison"))
+    suffix = "" if set_name is None else f"_{set_name}"
+    pictures = {f"fig4_rc_tracking{suffix}.png": (rc, f"Fig. 4: repetitive control, {label}"),
+                f"fig5_rc_robust{suffix}.png": (f"{rc}.robust", f"Fig. 5: repetitive control, {label}, "
+                                                "masses and springs -20 %"),
+                f"fig6_lq{suffix}.png": (lqp, f"Fig. 6: LQ control (our K), {label}"),
+                f"fig6_lq_printed_gains{suffix}.png": (f"{lqp}.printed_gains",
+                                                       f"Fig. 6: LQ control (printed K, Nbar), {label}"),
+                f"rc_limited{suffix}.png": (f"{rc}.limited", f"Repetitive control, {label}, +/-5 V limit")}
+    for file_name, (key, title) in pictures.items():
+        r = runs[key]
+        figures.tracking_figure(out_dir / file_name, r.time, r.reference, r.output, title)
+        written.append(file_name)
+    if set_name is None:
+        series.update({prefix: run_.rms for prefix, run_ in runs.items()})
+    return rows
+
+
+def _swapped(out_dir: Path, controller: str) -> tuple[list[Row], str, list[str]]:
+    plant = plant_parameters(two_mass.TABLE1)
+    nominal = track(f"{controller}.nominal", controller, out_dir, plant)
+    robust = track(f"{controller}.robust", controller, out_dir, plant_parameters(scaled(two_mass.TABLE1, 0.8)))
+    figure = f"{controller}_tracking.png"
+    figures.tracking_figure(out_dir / figure, nominal.time, nominal.reference, nominal.output,
+                            f"Paper 000 loop with the {controller} controller")
+    rows = tracking_rows(controller, nominal) + tracking_rows(f"{controller}.robust", robust)
+    return rows, f"Paper 000's loop with the controller FMU swapped to `{controller}`.", [figure]
+
+
+_TEXT = """
+Paper 000 (Shin, An, Byun): the repetitive controller of Fig. 2 on the two-mass-spring plant of
+Table 1, co-simulated as FMUs at T = 1 ms for 10 periods of eq. 27 (L = 2 s), against LQ control.
+The paper prints no error numbers for Figs. 4-6 (its `paper` column is empty there); it claims
+precise tracking from the second period, robustness to -20 % masses and springs, and a visible
+lag of the LQ loop. Printed design quantities (Phi_p, q's cutoff, K, prefilter) are compared
+with what Table 1 gives. Each plant parameter set of `table1_readings.READINGS` runs the whole
+experiment; rows of a set other than Table 1 carry its name.
+"""
