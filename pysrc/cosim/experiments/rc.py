@@ -127,7 +127,13 @@ def _tracking(out_dir, set_name, params, series, written) -> list[Row]:
         runs[prefix] = track(prefix, "lq", out_dir, plant, {k: float(v) for k, v in parameters.items()})
         notes[prefix] = ("LQ designed from this plant (continuous lqr)" if prefix == lqp
                          else "LQ with the printed K and Nbar = 721.03")
-    rows: list[Row] = []
+    static_gain = float(np.real(sys.dcgain()))
+    peak_reference = metrics.peak_abs(runs[rc].reference)
+    rows: list[Row] = [Row(f"{rc}.reference.holding_voltage", "V", None, peak_reference / static_gain,
+                           "beyond the +/-5 V driver" if peak_reference / static_gain > DRIVER_LIMIT_V
+                           else "within the +/-5 V driver",
+                           f"voltage that holds x1 at the reference's peak {peak_reference:.3g} m "
+                           f"against the springs (static gain {1e3 * static_gain:.4g} mm/V)")]
     for prefix, run_ in runs.items():
         rows += tracking_rows(prefix, run_, notes[prefix])
     for prefix in gains:
@@ -169,6 +175,17 @@ Table 1, co-simulated as FMUs at T = 1 ms for 10 periods of eq. 27 (L = 2 s), ag
 The paper prints no error numbers for Figs. 4-6 (its `paper` column is empty there); it claims
 precise tracking from the second period, robustness to -20 % masses and springs, and a visible
 lag of the LQ loop. Printed design quantities (Phi_p, q's cutoff, K, prefilter) are compared
-with what Table 1 gives. Each plant parameter set of `table1_readings.READINGS` runs the whole
-experiment; rows of a set other than Table 1 carry its name.
+with what Table 1 gives.
+
+Plant sets: `table1` (rows `rc.*`, `lq.*`) is Table 1 as printed. `coupling_spring_784_m2_2p34`
+(the 784 N/m spring between the masses, m2 = 2.34 kg) is the one reading of Table 1 found that
+reproduces both the printed Phi_p (eq. 22, to its 4 decimals) and the printed K (continuous LQR);
+it is co-simulated too, its rows carry its name. `coupling_spring_784` reproduces Phi_p only
+(design rows). The search and the readings tried are in `cosim/design/table1_readings.py`.
+
+Read with the numbers: the paper ignores the driver's +/-5 V; its 1 m reference needs hundreds of
+volts just to hold against the springs (`holding_voltage`), so with the limit on the loop cannot
+track at all (`rc.limited.*`). Scaling masses and springs by 0.8 leaves A unchanged and raises only
+the input gain M/m1 by 25 %, which is why the robust run differs little. The printed prefilter
+721.03 is our unit-DC-gain Nbar times M/m1; with it the printed design has a DC gain of about 2.
 """
