@@ -88,3 +88,29 @@ def test_swapping_the_controller_is_one_entry(fmu_dir):
     result = simulate(lq, 2.0)
     assert "ctrl.u" in result.names and np.all(np.isfinite(result["plant.x1"]))
     assert np.max(np.abs(result["plant.x1"])) > 0.1
+
+
+@pytest.mark.parametrize("failure", ["fmu_error", "ctrl_c"])
+def test_every_instance_is_terminated_and_freed_on_the_way_out(fmu_dir, monkeypatch, failure):
+    import cosim.master as master
+
+    closed = []
+    original_close = master.Instance.close
+
+    def recording_close(instance):
+        had_component = instance.component is not None
+        original_close(instance)
+        closed.append((instance.name, had_component, instance.component))
+
+    monkeypatch.setattr(master.Instance, "close", recording_close)
+    if failure == "ctrl_c":
+        def interrupted(*args, **kwargs):
+            raise KeyboardInterrupt
+        monkeypatch.setattr(master, "_run", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            simulate(rc_loop(fmu_dir), 1.0)
+    else:
+        with pytest.raises(SimulationError):
+            simulate(rc_loop(fmu_dir, c1_b0=-1e300, c1_b1=0.0, repetitive=False), 5.0)
+    assert sorted(name for name, _, _ in closed) == ["ctrl", "plant", "ref"]
+    assert all(had and after is None for _, had, after in closed)
