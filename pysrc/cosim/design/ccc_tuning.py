@@ -1,0 +1,293 @@
+"""Optimal tuning of the cross-coupled controller (paper 002, eq. 18, Tables 1-4) and its rows.
+
+minimise   F = w1 eps / eps0 + w2 (t_sx + t_sy) / (t_sx0 + t_sy0),  w1 = w2 = 0.5
+subject to g1..g4: every root of the four Kharitonov polynomials in the open left half plane
+           g5: M_x(85 deg) <= M_max,  g6: M_y(5 deg) <= M_max
+           bounds on the nine gains of eq. 18
+
+with eps the max linear contour error of a 45 deg move at 3 m/min, t_s the 98 % times of eq. 15
+for unit steps at 45 deg, and the 0 subscripts the initial (uncoupled) design. SQP is scipy's
+SLSQP with finite-difference gradients, over the gains scaled to [0, 1] by their bounds.
+
+Eq. 15 is taken literally (the first time at 98 %). It is a settling time only for responses
+that do not dip below 98 % again, and nothing in Table 1 forbids a dip: the optimum found here
+sits where an early hump of the y response just reaches 98 %, so its eq. 15 time is about half
+its 2 % settling time (``ModelMetrics.band_settling_*``). Optimising the 2 % time instead makes
+the objective jump whenever a dip crosses the band edge, and SLSQP then stalls at iteration
+limits or incompatible linearised constraints.
+
+Why M_max is not 0: with integral action every loop here is type 2 (plant integrator times PID
+integrator), and a type-2 unity-feedback loop has integral of e(t) dt = 1/K_v = 0 for a step, so
+the error must change sign: every stable design with K_i > 0 overshoots, if only by the slow
+pole-zero pair near -K_i/K_p (about 6e-4 % within 0.2 s for the initial design the paper lists
+with 0 %). The printed "0 %" is therefore read as "below the printed precision": M_max = 0.01 %.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import minimize
+
+from cosim.design.ccc import (FEEDRATE_M_PER_MIN, GAIN_SETS, HORIZON_S, PLANT,
+                              PLANT_UNCERTAINTY, CCCGains, ModelMetrics, XYPlant,
+                              kharitonov_analysis, linear_contour_error, model_metrics)
+from cosim.design.kharitonov import PAPER_NAMES
+from cosim.report import Row
+
+#: x^L, x^U of eq. 18 (the paper states none): every gain set of the paper lies inside
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "Kpx": (50.0, 300.0), "Kdx": (0.0, 1.0), "Kix": (0.0, 1.0),
+    "Kpy": (50.0, 300.0), "Kdy": (0.0, 1.0), "Kiy": (0.0, 1.0),
+    "Kpc": (0.0, 300.0), "Kdc": (0.0, 1.0), "Kic": (0.0, 1.0),
+}
+WEIGHTS = (0.5, 0.5)
+MAX_OVERSHOOT_PCT = 0.01
+#: SLSQP weighs constraint violations in their own units: bring g1..g4 (1/s; the slow integral
+#: poles sit near -1e-3 1/s) and g5, g6 (%) to order one
+CONSTRAINT_SCALE = np.array([1e3, 1e3, 1e3, 1e3, 1e2, 1e2])
+
+#: Table 4 of the paper (initial = uncoupled, optimal = its SQP result)
+PAPER_TABLE4 = {
+    "uncoupled": {"max_contour_error": 0.0138, "settling_x": 0.025, "settling_y": 0.025,
+                  "overshoot_x85": 0.0, "overshoot_y5": 0.0, "kharitonov": "stable"},
+    "paper_optimal": {"max_contour_error": 0.0008, "settling_x": 0.026, "settling_y": 0.024,
+                      "overshoot_x85": 0.0, "overshoot_y5": 0.0, "kharitonov": "stable"},
+}
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """Outcome of ``tune``.
+
+    gains: the SQP optimum; objective: F at the optimum (F = 1 at the initial design);
+    constraints: g1..g6 at the optimum in the paper's form g <= 0 (g1..g4: largest root real
+    part of P++, P--, P+-, P-+ in 1/s; g5, g6: overshoot minus M_max in %); metrics,
+    initial_metrics: Table 4 performance; n_evaluations: distinct model evaluations (objective
+    and constraints share one); n_iterations: SQP iterations; wall_time_s: wall-clock time.
+    """
+
+    gains: CCCGains
+    initial: CCCGains
+    objective: float
+    constraints: dict[str, float]
+    metrics: ModelMetrics
+    initial_metrics: ModelMetrics
+    bounds: dict[str, tuple[float, float]]
+    max_overshoot_pct: float
+    n_evaluations: int
+    n_iterations: int
+    wall_time_s: float
+    success: bool
+    message: str
+
+    @property
+    def feasible(self) -> bool:
+        return all(value <= 0 for value in self.constraints.values())
+
+
+class _Problem:
+    """Objective and constraints of eq. 18 over scaled gains z in [0, 1]^9, one model evaluation
+    per distinct z (SLSQP asks for the objective and the constraints at the same points)."""
+
+    def __init__(self, initial: CCCGains, plant: XYPlant, bounds, free: tuple[str, ...],
+                 max_overshoot_pct: float, feedrate_m_per_min: float, uncertainty: float):
+        self.initial = initial
+        self.plant = plant
+        self.free = np.array([name in free for name in CCCGains.DESIGN_VARIABLES])
+        self.lower = np.array([bounds[name][0] for name in CCCGains.DESIGN_VARIABLES])
+        self.upper = np.array([bounds[name][1] for name in CCCGains.DESIGN_VARIABLES])
+        self.max_overshoot_pct = max_overshoot_pct
+        self.feedrate = feedrate_m_per_min
+        self.uncertainty = uncertainty
+        self.cache: dict[bytes, tuple[float, np.ndarray]] = {}
+        reference = model_metrics(initial, plant, feedrate_m_per_min)
+        if not reference.stable:
+            raise ValueError("initial gains must give a stable loop (they normalise F)")
+        self.eps0 = reference.max_contour_error_mm
+        self.ts0 = reference.settling_x_s + reference.settling_y_s
+
+    def z0(self) -> np.ndarray:
+        x0 = self.initial.design_vector()[self.free]
+        low, high = self.lower[self.free], self.upper[self.free]
+        return np.clip((x0 - low) / (high - low), 0.0, 1.0)
+
+    def gains(self, z) -> CCCGains:
+        x = self.initial.design_vector()
+        low, high = self.lower[self.free], self.upper[self.free]
+        x[self.free] = low + np.asarray(z) * (high - low)
+        return self.initial.with_design_vector(x)
+
+    def evaluate(self, z) -> tuple[float, np.ndarray]:
+        """(F, g) with g = [g1..g6], each satisfied when <= 0."""
+        key = np.asarray(z, dtype=float).tobytes()
+        if key not in self.cache:
+            gains = self.gains(z)
+            metrics = model_metrics(gains, self.plant, self.feedrate, finite_horizon=True)
+            kh = kharitonov_analysis(gains, self.plant, self.uncertainty)
+            # a loop too slow to reach 98 % within the grid counts as settling at its end
+            ts = min(metrics.settling_x_s, HORIZON_S) + min(metrics.settling_y_s, HORIZON_S)
+            objective = (WEIGHTS[0] * metrics.max_contour_error_mm / self.eps0
+                         + WEIGHTS[1] * ts / self.ts0)
+            g = np.array([kh.max_real_part[name] for name in ("K2", "K1", "K4", "K3")]
+                         + [metrics.overshoot_x85_pct - self.max_overshoot_pct,
+                            metrics.overshoot_y5_pct - self.max_overshoot_pct])
+            self.cache[key] = (float(objective), g)
+        return self.cache[key]
+
+
+def tune(initial: Optional[CCCGains] = None, plant: XYPlant = PLANT,
+         bounds: Optional[dict[str, tuple[float, float]]] = None,
+         max_overshoot_pct: float = MAX_OVERSHOOT_PCT,
+         feedrate_m_per_min: float = FEEDRATE_M_PER_MIN,
+         uncertainty: float = PLANT_UNCERTAINTY, maxiter: int = 100,
+         ftol: float = 1e-6, free: Optional[tuple[str, ...]] = None) -> TuningResult:
+    """Solve eq. 18 with SLSQP from ``initial`` (default: Table 3 initial design).
+
+    bounds: name -> (low, high) for the nine gains (default ``DEFAULT_BOUNDS``);
+    max_overshoot_pct: M_max of g5, g6 in %; free: optional subset of the nine gains to tune
+    (the others stay at ``initial``; for reduced problems in tests).
+    """
+    initial = GAIN_SETS["uncoupled"] if initial is None else initial
+    bounds = dict(DEFAULT_BOUNDS if bounds is None else bounds)
+    for name in CCCGains.DESIGN_VARIABLES:
+        if name not in bounds:
+            raise ValueError(f"bounds must give (low, high) for {name}")
+        low, high = bounds[name]
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            raise ValueError(f"bounds[{name!r}] must be finite with low < high, got "
+                             f"{bounds[name]!r}")
+    if not (math.isfinite(max_overshoot_pct) and max_overshoot_pct >= 0):
+        raise ValueError(f"max_overshoot_pct must be in [0, inf) %, got {max_overshoot_pct!r}")
+    free = CCCGains.DESIGN_VARIABLES if free is None else tuple(free)
+    unknown = set(free) - set(CCCGains.DESIGN_VARIABLES)
+    if unknown or not free:
+        raise ValueError(f"free must name gains among {CCCGains.DESIGN_VARIABLES}, got {free!r}")
+
+    start = time.perf_counter()
+    problem = _Problem(initial, plant, bounds, free, max_overshoot_pct, feedrate_m_per_min,
+                       uncertainty)
+    z0 = problem.z0()
+    result = minimize(lambda z: problem.evaluate(z)[0], z0, method="SLSQP",
+                      bounds=[(0.0, 1.0)] * z0.size,
+                      constraints=[{"type": "ineq",
+                                    "fun": lambda z: -CONSTRAINT_SCALE * problem.evaluate(z)[1]}],
+                      options={"maxiter": maxiter, "ftol": ftol})
+    wall = time.perf_counter() - start
+
+    gains = problem.gains(result.x)
+    objective, g = problem.evaluate(result.x)
+    names = [f"g{i}" for i in range(1, 7)]
+    return TuningResult(
+        gains=gains, initial=initial, objective=objective,
+        constraints={name: float(v) for name, v in zip(names, g)},
+        metrics=model_metrics(gains, plant, feedrate_m_per_min),
+        initial_metrics=model_metrics(initial, plant, feedrate_m_per_min),
+        bounds={name: bounds[name] for name in CCCGains.DESIGN_VARIABLES},
+        max_overshoot_pct=max_overshoot_pct, n_evaluations=len(problem.cache),
+        n_iterations=int(result.nit), wall_time_s=wall, success=bool(result.success),
+        message=str(result.message))
+
+
+def objective_value(gains: CCCGains, initial: Optional[CCCGains] = None,
+                    plant: XYPlant = PLANT) -> float:
+    """F of eq. 16 for ``gains`` normalised by ``initial`` (default: Table 3 initial design)."""
+    initial = GAIN_SETS["uncoupled"] if initial is None else initial
+    m, m0 = model_metrics(gains, plant), model_metrics(initial, plant)
+    return (WEIGHTS[0] * m.max_contour_error_mm / m0.max_contour_error_mm
+            + WEIGHTS[1] * (m.settling_x_s + m.settling_y_s) / (m0.settling_x_s + m0.settling_y_s))
+
+
+# --- report rows --------------------------------------------------------------------------
+
+def _number_or_diverges(value: float):
+    return value if math.isfinite(value) else "diverges"
+
+
+def _verdict(paper, ours, rel: float = 0.1, abs_tol: float = 0.0) -> str:
+    if paper is None:
+        return "no paper value"
+    if not isinstance(ours, (int, float)):
+        return "differs"
+    return "matches" if abs(ours - paper) <= max(rel * abs(paper), abs_tol) else "differs"
+
+
+def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -> list[Row]:
+    """Rows of Tables 3-4 on the linear model for ``uncoupled``, ``trial``, ``paper_optimal``
+    and ``ours`` (``tuning.gains``; ``tune()`` is run when ``tuning`` is None)."""
+    tuning = tune(plant=plant) if tuning is None else tuning
+    sets = dict(GAIN_SETS, ours=tuning.gains)
+    rows: list[Row] = []
+    for name, gains in sets.items():
+        m = model_metrics(gains, plant)
+        # ours is compared with the paper's own SQP optimum
+        printed = PAPER_TABLE4.get("paper_optimal" if name == "ours" else name, {})
+        for key, table_key, unit, value, tol in (
+                ("linear45.max_contour_error", "max_contour_error", "mm",
+                 m.max_contour_error_mm, 0.0),
+                ("settling_x", "settling_x", "s", m.settling_x_s, 0.0),
+                ("settling_y", "settling_y", "s", m.settling_y_s, 0.0),
+                ("overshoot_x85", "overshoot_x85", "%", m.overshoot_x85_pct, 0.05),
+                ("overshoot_y5", "overshoot_y5", "%", m.overshoot_y5_pct, 0.05)):
+            paper = printed.get(table_key)
+            ours = _number_or_diverges(value)
+            note = ("paper value is its own SQP optimum" if name == "ours" and paper is not None
+                    else "")
+            band = {"settling_x": m.band_settling_x_s, "settling_y": m.band_settling_y_s}.get(key)
+            if band is not None and math.isfinite(band) and band > value + 1e-6:
+                note = (note + "; " if note else "") + (
+                    f"dips below 98 % again: 2 % settling time {band:.4g} s")
+            if key.startswith("linear45") and m.stable:
+                t, eps = linear_contour_error(gains, plant=plant)
+                k = int(np.argmax(np.abs(eps)))
+                note = (note + "; " if note else "") + (
+                    f"|eps| peaks at t = {t[k]:.4f} s (eps = {eps[k]:.3g} mm); "
+                    f"{eps[-1]:.3g} mm at {t[-1]:.1f} s, the quasi-steady value set by the "
+                    "axes' K_p / (m/n) mismatch (the integrators act over ~1000 s)")
+            if key.startswith("overshoot") and paper is not None:
+                note = (note + "; " if note else "") + "paper prints 0 (rounded); 0.05 % tolerance"
+            rows.append(Row(metric=f"ccc.{key}.{name}.model", unit=unit, paper=paper, ours=ours,
+                            verdict=_verdict(paper, ours, abs_tol=tol), note=note))
+        kh = kharitonov_analysis(gains, plant)
+        word = "stable" if kh.robustly_stable else "not stable"
+        paper = printed.get("kharitonov")
+        parts = ", ".join(f"{PAPER_NAMES[k]} {v:.3g}" for k, v in kh.max_real_part.items())
+        rows.append(Row(metric=f"ccc.kharitonov.{name}", unit="", paper=paper, ours=word,
+                        verdict="no paper value" if paper is None else
+                        ("matches" if paper == word else "differs"),
+                        note=f"largest real part 1/s: {parts}; nominal loop {m.max_real_part:.3g}"))
+    paper_gains = GAIN_SETS["paper_optimal"].design_vector()
+    for name, ours, paper in zip(CCCGains.DESIGN_VARIABLES, tuning.gains.design_vector(),
+                                 paper_gains):
+        unit = {"p": "V/mm", "i": "V/(mm s)", "d": "V s/mm"}[name[1]]
+        rows.append(Row(metric=f"ccc.sqp.gain.{name}", unit=unit, paper=float(paper),
+                        ours=float(ours), verdict="matches" if abs(ours - paper) <= 0.1 * abs(paper)
+                        else "differs", note="Table 3 optimal tuning (paper unit: V/V)"))
+    initial, optimal = PAPER_TABLE4["uncoupled"], PAPER_TABLE4["paper_optimal"]
+    paper_f = (WEIGHTS[0] * optimal["max_contour_error"] / initial["max_contour_error"]
+               + WEIGHTS[1] * (optimal["settling_x"] + optimal["settling_y"])
+               / (initial["settling_x"] + initial["settling_y"]))
+    paper_gains_f = objective_value(GAIN_SETS["paper_optimal"], plant=plant)
+    rows += [
+        Row(metric="ccc.sqp.objective", unit="", paper=round(paper_f, 4), ours=tuning.objective,
+            verdict=_verdict(paper_f, tuning.objective),
+            note="paper value from its printed Table 4; F = 1 at the initial design"),
+        Row(metric="ccc.sqp.objective.paper_optimal.model", unit="", paper=round(paper_f, 4),
+            ours=paper_gains_f, verdict=_verdict(paper_f, paper_gains_f),
+            note="F of the paper's optimal gains on our model"),
+    ]
+    rows += [Row(metric=f"ccc.sqp.constraint.{name}", unit="1/s" if i < 4 else "%", paper=None,
+                 ours=value, verdict="satisfied" if value <= 0 else "violated",
+                 note=("largest real part of " + PAPER_NAMES[("K2", "K1", "K4", "K3")[i]]) if i < 4
+                 else f"overshoot minus M_max = {tuning.max_overshoot_pct} %")
+             for i, (name, value) in enumerate(tuning.constraints.items())]
+    rows += [
+        Row(metric="ccc.sqp.evaluations", unit="", paper=None, ours=tuning.n_evaluations,
+            verdict="", note=f"{tuning.n_iterations} SLSQP iterations; {tuning.message}"),
+        Row(metric="ccc.sqp.wall_time", unit="s", paper=None, ours=tuning.wall_time_s,
+            verdict="under 10 s" if tuning.wall_time_s < 10 else "over 10 s"),
+    ]
+    return rows
