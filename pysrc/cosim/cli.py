@@ -17,9 +17,9 @@ from .system import WiringError
 
 
 def _experiments():
-    from .experiments import rc
+    from .experiments import ccc, rc
 
-    return {"rc": rc}
+    return {"rc": rc, "ccc": ccc}
 
 
 def run_experiment(name: str, out_dir: Path, controller: str | None = None) -> list[report.Row]:
@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.experiment != "all" and args.experiment not in experiments:
         parser.error(f"unknown experiment {args.experiment!r}; choose one of: "
                      f"{', '.join(experiments)}, all")
+    if args.controller is not None and args.experiment != "rc":
+        parser.error("--controller swaps the controller of the rc loop; use it with `cosim run rc`")
     if args.controller is not None and args.controller not in TWO_MASS_CONTROLLERS:
         parser.error(f"unknown controller {args.controller!r}; choose one of: "
                      f"{', '.join(TWO_MASS_CONTROLLERS)}")

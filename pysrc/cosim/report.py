@@ -62,8 +62,9 @@ def table_lines(rows: Iterable[Row]) -> list[str]:
     lines = ["| metric | unit | paper | ours | ours - paper | verdict | note |",
              "|---|---|---|---|---|---|---|"]
     for row in rows:
-        lines.append("| " + " | ".join([row.metric, row.unit, _fmt(row.paper), _fmt(row.ours),
-                                        _fmt(row.difference), row.verdict, row.note]) + " |")
+        cells = [row.metric, row.unit, _fmt(row.paper), _fmt(row.ours), _fmt(row.difference),
+                 row.verdict, row.note]
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return lines
 
 
