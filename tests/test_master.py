@@ -114,3 +114,48 @@ def test_every_instance_is_terminated_and_freed_on_the_way_out(fmu_dir, monkeypa
             simulate(rc_loop(fmu_dir, c1_b0=-1e300, c1_b1=0.0, repetitive=False), 5.0)
     assert sorted(name for name, _, _ in closed) == ["ctrl", "plant", "ref"]
     assert all(had and after is None for _, had, after in closed)
+
+
+def reference_to_lq(fmu_dir, rate=1):
+    return System(components={"ref": Component(fmu_dir / "PeriodicReference.fmu"),
+                              "ctrl": Component(fmu_dir / "LQController.fmu", {"Nbar": 2.0}, rate=rate)},
+                  connections=[("ref.r", "ctrl.r")])
+
+
+def test_jacobi_delays_a_feedthrough_connection_by_one_step(fmu_dir):
+    ordered = simulate(reference_to_lq(fmu_dir), 0.5)
+    jacobi = simulate(reference_to_lq(fmu_dir), 0.5, algorithm="jacobi")
+    np.testing.assert_allclose(ordered["ctrl.u"], 2.0 * ordered["ref.r"], atol=1e-15)
+    np.testing.assert_allclose(jacobi["ctrl.u"][1:], 2.0 * jacobi["ref.r"][:-1], atol=1e-15)
+    assert jacobi.timing["algorithm"] == "jacobi"
+
+
+def test_jacobi_runs_what_the_ordered_master_refuses(fmu_dir):
+    loop = System(components={"a": Component(fmu_dir / "RepetitiveController.fmu"),
+                               "b": Component(fmu_dir / "RepetitiveController.fmu")},
+                  connections=[("a.u", "b.y"), ("b.u", "a.y")])
+    assert np.all(simulate(loop, 0.01, algorithm="jacobi")["a.u"] == 0.0)
+
+
+def test_a_component_at_a_multiple_of_the_step_holds_its_output(fmu_dir):
+    result = simulate(reference_to_lq(fmu_dir, rate=10), 0.1)
+    u, r = result["ctrl.u"], result["ref.r"]
+    sampled = np.repeat(2.0 * r[::10], 10)[: len(u)]
+    np.testing.assert_allclose(u, sampled, atol=1e-15)
+
+
+def test_record_a_subset_every_kth_point_and_stream_it_to_disk(fmu_dir, tmp_path):
+    kept = simulate(rc_loop(fmu_dir), 1.0, record=["plant.x1"], output_interval=10)
+    assert kept.names == ["plant.x1"] and len(kept.time) == 101 and kept.time[1] == pytest.approx(0.01)
+    streamed = simulate(rc_loop(fmu_dir), 1.0, record=["plant.x1"], output_interval=10,
+                        sink=tmp_path / "x1.csv")
+    on_disk = np.genfromtxt(tmp_path / "x1.csv", delimiter=",", names=True)
+    np.testing.assert_array_equal(on_disk["plantx1"], kept["plant.x1"])
+    np.testing.assert_allclose(on_disk["time"], kept.time)
+    with pytest.raises(KeyError, match="streamed"):
+        streamed["plant.x1"]
+
+
+def test_recording_an_unknown_output_lists_the_outputs(fmu_dir):
+    with pytest.raises(WiringError, match=r"cannot record plant\.x3.*plant\.x1"):
+        simulate(rc_loop(fmu_dir), 0.1, record=["plant.x3"])

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import report
+from . import master, report
 from .loops import TWO_MASS_CONTROLLERS, fmu_dir
 from .master import SimulationError
 from .system import WiringError
@@ -40,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("experiment", help="an experiment name (see `cosim list`) or `all`")
     run.add_argument("--out", type=Path, default=Path("out"), help="output directory (default out/)")
     run.add_argument("--controller", help="swap the loop's controller FMU (rc: rc, pd, lq)")
+    run.add_argument("--timing", action="store_true",
+                     help="print the time spent in each FMU instance's get, set and doStep calls")
     commands.add_parser("list", help="list the experiments and controllers")
     args = parser.parse_args(argv)
 
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cosim: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
         return 2
     names = list(experiments) if args.experiment == "all" else [args.experiment]
+    timings = master.log_timing() if args.timing else None
     try:
         for name in names:
             out_dir = args.out / name if args.experiment == "all" else args.out
@@ -67,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     except (SimulationError, WiringError) as error:
         print(f"cosim: {error}", file=sys.stderr)
         return 1
+    if timings is not None:
+        print("\n".join(master.timing_table(timings)))
     return 0
 
 

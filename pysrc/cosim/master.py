@@ -46,8 +46,11 @@ class Result:
     names: list[str]
     values: np.ndarray
     timing: dict = field(default_factory=dict)
+    path: Path | None = None  # the CSV file the rows were streamed to, if any
 
     def __getitem__(self, name: str) -> np.ndarray:
+        if self.path is not None:
+            raise KeyError(f"the results were streamed to {self.path}; read them from there")
         try:
             return self.values[:, self.names.index(name)]
         except ValueError:
@@ -156,10 +159,18 @@ class _Transfer:
         self.slots = np.zeros(len(names), dtype=int)
 
 
-def _plan(system: System, instances: dict[str, Instance]):
-    """The per-instant sequence of get/set transfers, and the recorded output names."""
+def _plan(system: System, instances: dict[str, Instance], algorithm: str):
+    """The per-instant sequence of get/set transfers, and the names of all outputs (by slot).
+
+    ``ordered``: outputs in evaluation order, each preceded by the inputs it depends on now.
+    ``jacobi``: every output read first, then every input set: a feedthrough path then sees the
+    values of the previous communication point (a one-step delay), and loops are allowed.
+    """
     sources = resolved_connections(system)
-    order = evaluation_order(system)
+    if algorithm == "ordered":
+        order = evaluation_order(system)
+    else:
+        order = [Port(c, u.variable.name) for c, inst in instances.items() for u in inst.description.outputs]
     slot = {output: i for i, output in enumerate(order)}
     dependencies = {Port(c, u.variable.name): u.dependencies for c, inst in instances.items()
                     for u in inst.description.outputs}
@@ -173,13 +184,14 @@ def _plan(system: System, instances: dict[str, Instance]):
             steps.append((call, component, [name]))
 
     for output in order:
-        declared = dependencies[output]
-        inputs = ([Port(output.component, v.name) for v in declared] if declared is not None
-                  else [p for p in sources if p.component == output.component])
-        for port in inputs:
-            if port in sources and port not in already_set:
-                add("set", port.component, port.variable)
-                already_set.add(port)
+        if algorithm == "ordered":
+            declared = dependencies[output]
+            inputs = ([Port(output.component, v.name) for v in declared] if declared is not None
+                      else [p for p in sources if p.component == output.component])
+            for port in inputs:
+                if port in sources and port not in already_set:
+                    add("set", port.component, port.variable)
+                    already_set.add(port)
         add("get", output.component, output.variable)
     for port in sources:
         if port not in already_set:
@@ -194,18 +206,66 @@ def _plan(system: System, instances: dict[str, Instance]):
     return transfers, [str(output) for output in order]
 
 
-def simulate(system: System, stop_time: float, start_time: float = 0.0, timing: bool = False) -> Result:
-    """Run the system from start_time to stop_time (s) at its fixed step; record every output.
+ALGORITHMS = ("ordered", "jacobi")
 
-    Returns a Result with the outputs at t_0 ... t_n (n = round((stop - start) / step)).
+_timing_log: list[dict] | None = None  # when a list, every simulate() is timed and logged here
+
+
+def log_timing() -> list[dict]:
+    """From now on time every simulate() of this process; returns the list the timings go to."""
+    global _timing_log
+    _timing_log = []
+    return _timing_log
+
+
+def timing_table(log: list[dict]) -> list[str]:
+    """Lines of a per-instance table: seconds in get, set and doStep summed over the log."""
+    totals: dict[str, dict[str, float]] = {}
+    for entry in log:
+        for key, seconds in entry["calls"].items():
+            instance, kind = key.rsplit(".", 1)
+            totals.setdefault(instance, {"get": 0.0, "set": 0.0, "doStep": 0.0})[kind] += seconds
+    wall = sum(entry["wall_s"] for entry in log)
+    lines = [f"{'instance':<12}{'get [s]':>10}{'set [s]':>10}{'doStep [s]':>12}",
+             *(f"{name:<12}{t['get']:>10.3f}{t['set']:>10.3f}{t['doStep']:>12.3f}"
+               for name, t in totals.items())]
+    inside = sum(sum(t.values()) for t in totals.values())
+    lines.append(f"{len(log)} runs, {wall:.3f} s stepping, {100 * (1 - inside / wall) if wall else 0:.1f} % "
+                 "of it in the master outside FMU calls")
+    return lines
+
+
+def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timing: bool = False,
+             record: list[str] | None = None, output_interval: int = 1, sink: Path | None = None,
+             algorithm: str = "ordered") -> Result:
+    """Run the system from start_time to stop_time (s) at its fixed step.
+
+    record: the outputs to record, as ``"component.variable"`` (default: every output).
+    output_interval: record every k-th communication point (k >= 1); t_0 is always recorded.
+    sink: stream the recorded rows to this CSV file instead of keeping them in memory (the
+        Result then holds no values, only ``path``), so memory stays flat on long runs.
+    algorithm: ``ordered`` (default: feedthrough-ordered, equals the discrete loop sample for
+        sample) or ``jacobi`` (all outputs read, then all inputs set: a one-step delay on
+        feedthrough connections).
     timing: also measure the seconds spent inside each instance's get, set and doStep calls
-    (``result.timing["calls"]``); the timer's own cost then counts as the master's.
-    Raises WiringError for a bad system and SimulationError when an FMU refuses a call.
+        (``result.timing["calls"]``); the timer's own cost then counts as the master's.
+    A component whose ``rate`` is r > 1 is sampled every r-th point: its inputs set, its
+    outputs read and its doStep taken (over r steps) only then; its outputs hold in between.
+
+    Returns a Result; raises WiringError for a bad system or option and SimulationError when
+    an FMU refuses a call.
     """
     if not system.step > 0:
         raise WiringError(f"step = {system.step} s: the communication step must be > 0")
     if not stop_time > start_time:
         raise WiringError(f"stop_time = {stop_time} s must be greater than start_time = {start_time} s")
+    if algorithm not in ALGORITHMS:
+        raise WiringError(f"algorithm = {algorithm!r}: must be one of {', '.join(ALGORITHMS)}")
+    if not (isinstance(output_interval, int) and output_interval >= 1):
+        raise WiringError(f"output_interval = {output_interval!r}: must be an integer >= 1 (steps)")
+    for name, component in system.components.items():
+        if not (isinstance(component.rate, int) and component.rate >= 1):
+            raise WiringError(f"{name}: rate = {component.rate!r} must be an integer >= 1 (steps)")
     n_steps = int(round((stop_time - start_time) / system.step))
     instances: dict[str, Instance] = {}
     try:
@@ -213,13 +273,28 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, timing: 
             instances[name] = Instance(name, Path(component.fmu))
             instances[name].instantiate()
             instances[name].set_parameters(dict(component.parameters))
-        transfers, names = _plan(system, instances)
+        transfers, names = _plan(system, instances, algorithm)
+        columns = _recorded_columns(names, record)
         for instance in instances.values():
             instance.initialize(start_time, stop_time)
-        return _run(system, instances, transfers, names, n_steps, start_time, timing)
+        rates = {name: component.rate for name, component in system.components.items()}
+        result = _run(system, instances, transfers, names, columns, n_steps, start_time,
+                      timing or _timing_log is not None, output_interval, sink, rates, algorithm)
+        if _timing_log is not None:
+            _timing_log.append(result.timing)
+        return result
     finally:
         for instance in reversed(list(instances.values())):
             instance.close()
+
+
+def _recorded_columns(names: list[str], record: list[str] | None) -> np.ndarray:
+    if record is None:
+        return np.arange(len(names))
+    unknown = [name for name in record if name not in names]
+    if unknown:
+        raise WiringError(f"cannot record {', '.join(unknown)}: not an output; outputs: {', '.join(names)}")
+    return np.array([names.index(name) for name in record], dtype=int)
 
 
 def _timed(function, seconds: dict, key: str):
@@ -231,42 +306,86 @@ def _timed(function, seconds: dict, key: str):
     return call
 
 
-def _run(system, instances, transfers, names, n_steps, start_time, timing) -> Result:
+class _Recorder:
+    """Rows kept in memory, or streamed to a CSV file in blocks."""
+
+    BLOCK = 4096
+
+    def __init__(self, names: list[str], rows: int, sink: Path | None):
+        self.names, self.sink = names, sink
+        self.count = 0
+        if sink is None:
+            self.rows = np.empty((rows, len(names)))
+        else:
+            self.rows = np.empty((self.BLOCK, len(names)))
+            self.file = open(sink, "w")
+            self.file.write(",".join(names) + "\n")
+
+    def add(self, t: float, row: np.ndarray) -> None:
+        if self.sink is None:
+            self.rows[self.count] = row
+        else:
+            self.rows[self.count % self.BLOCK, 0] = t
+            self.rows[self.count % self.BLOCK, 1:] = row
+            if self.count % self.BLOCK == self.BLOCK - 1:
+                np.savetxt(self.file, self.rows, delimiter=",", fmt="%.17g")
+        self.count += 1
+
+    def close(self) -> np.ndarray:
+        if self.sink is None:
+            return self.rows[: self.count]
+        np.savetxt(self.file, self.rows[: self.count % self.BLOCK], delimiter=",", fmt="%.17g")
+        self.file.close()
+        return np.empty((0, len(self.names) - 1))
+
+
+def _run(system, instances, transfers, names, columns, n_steps, start_time, timing,
+         output_interval, sink, rates, algorithm) -> Result:
     h = system.step
     values = np.zeros(len(names))
-    record = np.empty((n_steps + 1, len(names)))
+    recorded_names = [names[i] for i in columns]
+    recorder = _Recorder(recorded_names if sink is None else ["time", *recorded_names],
+                         n_steps // output_interval + 1, None if sink is None else Path(sink))
     seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
 
     def wrap(function, instance, kind):
         return _timed(function, seconds, f"{instance.name}.{kind}") if timing else function
 
-    stepping = [(inst, wrap(inst._raw["fmi2DoStep"], inst, "doStep"), inst.component)
-                for inst in instances.values()]
+    stepping = [(inst, wrap(inst._raw["fmi2DoStep"], inst, "doStep"), inst.component,
+                 rates[inst.name]) for inst in instances.values()]
     calls = [(t, wrap(t.function, t.instance, t.call), t.instance.component, t.vrs, len(t.names),
-              t.buffer, t.array, t.slots, t.call == "get") for t in transfers]
+              t.buffer, t.array, t.slots, t.call == "get", rates[t.instance.name]) for t in transfers]
     started = clock.perf_counter()
-    for k in range(n_steps + 1):
-        t = start_time + k * h
-        for transfer, function, component, vrs, n, buffer, array, slots, is_get in calls:
-            if is_get:
-                status = function(component, vrs, n, buffer)
-                values[slots] = array
-            else:
-                array[:] = values[slots]
-                status = function(component, vrs, n, buffer)
-            if status:
-                transfer.instance.time = t
-                transfer.instance.check(f"fmi2{transfer.call.capitalize()}Real({', '.join(transfer.names)})",
-                                        status)
-        record[k] = values
-        if k == n_steps:
-            break
-        for instance, do_step, component in stepping:
-            status = do_step(component, t, h, fmi2True)
-            if status:
-                instance.time = t
-                instance.check("fmi2DoStep", status)
+    try:
+        for k in range(n_steps + 1):
+            t = start_time + k * h
+            for transfer, function, component, vrs, n, buffer, array, slots, is_get, rate in calls:
+                if k % rate:
+                    continue
+                if is_get:
+                    status = function(component, vrs, n, buffer)
+                    values[slots] = array
+                else:
+                    array[:] = values[slots]
+                    status = function(component, vrs, n, buffer)
+                if status:
+                    transfer.instance.time = t
+                    transfer.instance.check(
+                        f"fmi2{transfer.call.capitalize()}Real({', '.join(transfer.names)})", status)
+            if k % output_interval == 0:
+                recorder.add(t, values[columns])
+            if k == n_steps:
+                break
+            for instance, do_step, component, rate in stepping:
+                if k % rate:
+                    continue
+                status = do_step(component, t, rate * h, fmi2True)
+                if status:
+                    instance.time = t
+                    instance.check("fmi2DoStep", status)
+    finally:
+        rows = recorder.close()
     wall = clock.perf_counter() - started
-    time = start_time + h * np.arange(n_steps + 1)
-    return Result(time, names, record, timing={"wall_s": wall, "steps": n_steps,
-                                               **({"calls": seconds} if timing else {})})
+    time = start_time + h * np.arange(0, n_steps + 1, output_interval)
+    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, **({"calls": seconds} if timing else {})}
+    return Result(time, recorded_names, rows, timing=info, path=None if sink is None else Path(sink))

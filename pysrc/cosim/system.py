@@ -26,13 +26,15 @@ class WiringError(ValueError):
 
 @dataclass(frozen=True)
 class Component:
-    """One FMU instance: the FMU file and the parameter values that differ from its start values."""
+    """One FMU instance: the FMU file, the parameter values that differ from its start values,
+    and its rate: it is sampled every ``rate``-th communication point (1: every point)."""
 
     fmu: Path
     parameters: Mapping[str, float | int | bool] = field(default_factory=dict)
+    rate: int = 1
 
     def with_parameters(self, **values) -> "Component":
-        return Component(self.fmu, {**self.parameters, **values})
+        return Component(self.fmu, {**self.parameters, **values}, self.rate)
 
 
 @dataclass(frozen=True)
