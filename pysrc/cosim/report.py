@@ -68,18 +68,25 @@ def table_lines(rows: Iterable[Row]) -> list[str]:
     return lines
 
 
+_ALGORITHM_TEXT = {"ordered": "feedthrough-ordered (outputs read in dependency order at each "
+                              "instant, then every FMU steps)",
+                   "jacobi": "Jacobi (all outputs read, then all inputs set: one-step delay)"}
+
+
 def write_report(out_dir: Path, experiment: str, rows: list[Row], text: str = "",
-                 figures: Iterable[str] = ()) -> None:
+                 figures: Iterable[str] = (), algorithm: str = "ordered", step: float = 1e-3) -> None:
     """Write ``metrics.json`` and ``report.md`` for one experiment into ``out_dir``.
 
     text: Markdown placed between the title and the table (what was run, choices made).
     figures: PNG file names inside ``out_dir`` to embed in the report.
+    algorithm, step: the master algorithm and communication step (s) the co-simulations used.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
-    payload = {"experiment": experiment,
+    payload = {"experiment": experiment, "master": {"algorithm": algorithm, "step_s": step},
                "rows": [{k: _json_value(v) for k, v in asdict(row).items()} for row in rows]}
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
-    parts = [f"# {experiment}", "", text.strip(), "", *table_lines(rows), ""]
+    master = f"Co-simulation master: {_ALGORITHM_TEXT[algorithm]}, step {step * 1e3:g} ms."
+    parts = [f"# {experiment}", "", text.strip(), "", master, "", *table_lines(rows), ""]
     parts += [f"![{name}]({name})" for name in figures]
     (out_dir / "report.md").write_text("\n".join(parts) + "\n")
 
