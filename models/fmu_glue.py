@@ -44,8 +44,8 @@ class Var:
     start: start value; its Python type (float, int, bool) is the FMI type.
     depends_on: for outputs, the inputs this output depends on at the same instant
         (direct feedthrough); empty for outputs computed from the state alone.
-    minimum, maximum: the allowed closed range; ``exclusive_minimum`` makes the lower bound open
-        (a mass must be > 0). Values outside, and non-finite values, are refused.
+    minimum, maximum: the allowed closed range; ``exclusive_minimum`` and ``exclusive_maximum``
+        open a bound (a mass must be > 0). Values outside, and non-finite values, are refused.
     """
 
     name: str
@@ -56,6 +56,7 @@ class Var:
     minimum: Optional[float] = None
     maximum: Optional[float] = None
     exclusive_minimum: bool = False
+    exclusive_maximum: bool = False
     depends_on: Tuple[str, ...] = ()
 
     def check(self, value) -> None:
@@ -66,7 +67,8 @@ class Var:
             raise ValueError(f"{self.name} = {value} is not finite; allowed: {self.range_text()}")
         too_low = self.minimum is not None and (
             value <= self.minimum if self.exclusive_minimum else value < self.minimum)
-        too_high = self.maximum is not None and value > self.maximum
+        too_high = self.maximum is not None and (
+            value >= self.maximum if self.exclusive_maximum else value > self.maximum)
         if too_low or too_high:
             raise ValueError(f"{self.name} = {value:g} {self.unit} is out of range; "
                              f"allowed: {self.range_text()}".replace("  ", " "))
@@ -77,7 +79,8 @@ class Var:
         low = "(" if self.exclusive_minimum else "["
         lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
         hi = "inf" if self.maximum is None else f"{self.maximum:g}"
-        return f"{low}{lo}, {hi}] {self.unit}".strip()
+        high = ")" if self.exclusive_maximum else "]"
+        return f"{low}{lo}, {hi}{high} {self.unit}".strip()
 
 
 class ServoSlave(Fmi2Slave):

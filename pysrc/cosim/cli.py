@@ -17,9 +17,9 @@ from .system import WiringError
 
 
 def _experiments():
-    from .experiments import ccc, rc
+    from .experiments import ccc, pid, rc
 
-    return {"rc": rc, "ccc": ccc}
+    return {"rc": rc, "pid": pid, "ccc": ccc}
 
 
 def run_experiment(name: str, out_dir: Path, controller: str | None = None) -> list[report.Row]:
