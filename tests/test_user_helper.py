@@ -1,0 +1,54 @@
+"""Tests written the way a user writes them, with cosim.testing: one system, one run, one check."""
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import pytest
+
+from cosim.design.ccc import GAIN_SETS
+from cosim.loops import fmu, two_mass_loop
+from cosim.loops_contour import ccc_loop, contour_error, path_duration, uncoupled_loop
+from cosim.ssp import export_ssp
+from cosim.testing import assert_below, max_contour_error, peak, replace_fmu, rms, run
+
+CIRCLE_S = path_duration("polygon")   # one lap of the 1024-gon, R = 50 mm at 3 m/min
+TRANSIENT_S = 0.1                     # the start from rest, as the paper-002 experiment skips it
+
+
+def test_the_ccc_fmu_keeps_the_circle_contour_error_under_10_um(fmu_dir):
+    result = run(ccc_loop({}, path="polygon"), stop_time=CIRCLE_S)
+    assert_below(max_contour_error(result, after=TRANSIENT_S), 0.010, "circle contour error", "mm")
+
+
+def test_the_ccc_fmu_beats_two_independent_pids_on_the_circle(fmu_dir):
+    ccc = run(ccc_loop({}, path="polygon"), stop_time=CIRCLE_S)
+    pids = run(uncoupled_loop(asdict(GAIN_SETS["uncoupled"]), path="polygon"), stop_time=CIRCLE_S)
+    assert_below(max_contour_error(ccc, after=TRANSIENT_S),
+                 max_contour_error(pids, after=TRANSIENT_S), "CCC circle error (limit: the PIDs')", "mm")
+
+
+def test_the_repetitive_controller_learns_what_the_pd_controller_cannot(fmu_dir):
+    # the same loop with the controller FMU swapped: repetition switched off gives the PD
+    rc = two_mass_loop("rc")
+    pd = replace_fmu(rc, "ctrl", fmu("RepetitiveController"), repetitive=False)
+    fourth_period = 6.0                                    # s; the reference repeats every 2 s
+    rc_error = rms(run(rc, stop_time=8.0), "ctrl.e", after=fourth_period)
+    pd_error = rms(run(pd, stop_time=8.0), "ctrl.e", after=fourth_period)
+    assert_below(rc_error, 0.5 * pd_error, "RC rms error in the 4th period (limit: half the PD's)", "m")
+
+
+def test_a_system_received_as_an_ssp_archive_is_tested_the_same_way(fmu_dir, tmp_path):
+    archive = export_ssp(ccc_loop({}, path="line"), tmp_path / "line45.ssp")
+    result = run(archive, stop_time=path_duration("line"))
+    assert_below(max_contour_error(result, after=TRANSIENT_S), 0.010, "45 deg line contour error", "mm")
+    # the controller's own contour error estimate (eps) is eq. 1 on a straight line
+    assert_below(peak(result, result["ctrl.eps"] - contour_error(result)), 1e-4,
+                 "CCC estimate minus the contour error", "mm")
+
+
+def test_a_failed_check_says_what_by_how_much_against_which_limit():
+    with pytest.raises(AssertionError, match=r"^circle contour error = 0.0123 mm, not below the limit "
+                                             r"0.01 mm \(23 % over\)$"):
+        assert_below(0.0123, 0.010, "circle contour error", "mm")
+    with pytest.raises(AssertionError, match="settling time = nan s, not below the limit 0.5 s$"):
+        assert_below(float("nan"), 0.5, "settling time", "s")
