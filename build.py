@@ -91,7 +91,8 @@ def build_one(script: Path, layer) -> Path:
     sys.path.insert(0, str(MODELS))
     try:
         fmu = FmuBuilder.build_FMU(script, dest=FMUS, project_files=local_imports(script),
-                                   needsExecutionTool="true")
+                                   needsExecutionTool="true", canGetAndSetFMUstate="true",
+                                   canSerializeFMUstate="true")
     finally:
         sys.path.remove(str(MODELS))
     if layer is not None:
