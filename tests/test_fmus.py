@@ -16,7 +16,8 @@ from periodic_reference import periodic_reference
 from repetitive_controller import RepetitiveLaw
 from two_mass_plant import limit_input, plant_matrices, zoh_step_matrices
 
-FMUS = ["TwoMassPlant", "RepetitiveController", "LQController", "PeriodicReference"]
+FMUS = ["TwoMassPlant", "RepetitiveController", "LQController", "PeriodicReference", "ServoAxis",
+        "PIDController", "CrossCoupledController", "ContourReference", "ShapedReference"]
 TABLE1 = dict(m1=2.5, m2=2.3449, k1=196.0, k2=196.0, k3=784.0, c1=0.0, c2=0.0, c3=0.0, M=5.59)
 
 
@@ -92,6 +93,20 @@ def test_periodic_reference_is_eq_27():
 @pytest.mark.parametrize("name", FMUS)
 def test_fmpy_validate_finds_no_problem(fmu_dir, name):
     assert validate_fmu(str(fmu_dir / f"{name}.fmu")) == []
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_model_description_conforms_to_the_fmi2_schema(fmu_dir, name):
+    from pathlib import Path
+
+    import fmpy
+    from lxml import etree
+
+    schema_file = Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"
+    schema = etree.XMLSchema(etree.parse(str(schema_file)))
+    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
+        document = etree.fromstring(archive.read("modelDescription.xml"))
+    assert schema.validate(document), schema.error_log
 
 
 @pytest.mark.parametrize("name", FMUS)
