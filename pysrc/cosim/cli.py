@@ -3,6 +3,7 @@
     cosim run rc [--controller lq] [--out DIR]     paper 000 (or its loop with another controller)
     cosim run all [--out DIR]                      every experiment, each in DIR/<name>/
     cosim list                                     the experiments and controllers
+    cosim sweep rc --samples 200 [--scheduler ADDR] Monte Carlo over the paper's uncertainty (dask)
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import master, report
+from . import master, report, sweep
 from .loops import TWO_MASS_CONTROLLERS, fmu_dir
 from .master import SimulationError
 from .system import WiringError
@@ -43,7 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--timing", action="store_true",
                      help="print the time spent in each FMU instance's get, set and doStep calls")
     commands.add_parser("list", help="list the experiments and controllers")
+    sweep.add_sweep_command(commands)
     args = parser.parse_args(argv)
+    if args.command == "sweep":
+        return sweep.run_sweep_command(args)
 
     experiments = _experiments()
     if args.command == "list":

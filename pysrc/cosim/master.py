@@ -11,6 +11,7 @@ error, a Python exception, Ctrl-C.
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import shutil
 import tempfile
@@ -80,6 +81,7 @@ class _Extracted:
 
 
 _EXTRACTED = _Extracted()
+atexit.register(_EXTRACTED.cleanup)
 
 
 class Instance:
