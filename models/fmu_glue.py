@@ -122,6 +122,11 @@ class ServoSlave(Fmi2Slave):
             setattr(self, var.name, value)
         return set_value
 
+    def enter_initialization_mode(self):
+        # Importers may read outputs in initialisation mode: give them values derived from the
+        # parameters set so far (prepared again when initialisation ends).
+        self.prepare()
+
     def exit_initialization_mode(self):
         for var in self.variables:
             var.check(getattr(self, var.name))

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import itertools
 import shutil
 import tempfile
 import time as clock
@@ -21,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract
+from fmpy.fmi1 import printLogMessage
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
 from fmpy.logging import addLoggerProxy
 
@@ -83,6 +85,24 @@ class _Extracted:
 _EXTRACTED = _Extracted()
 atexit.register(_EXTRACTED.cleanup)
 
+# fmpy's logger proxy (which formats the variadic message) forwards to ONE Python logger, the
+# last one registered, for every FMU of the process. So one dispatcher lives as long as the
+# process and hands each message to the instance it belongs to (by componentEnvironment);
+# messages of FMUs run by other code are printed as fmpy's own logger prints them.
+_LOGGING_INSTANCES: dict[int, "Instance"] = {}
+
+
+def _dispatch_log(environment, instance_name, status, category, message):
+    instance = _LOGGING_INSTANCES.get(environment or 0)
+    if instance is None:
+        printLogMessage(environment, instance_name, status, category, message)
+    else:
+        instance.messages.append(message.decode("utf-8", "replace") if message else "")
+
+
+_DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
+_environments = itertools.count(1)
+
 
 class Instance:
     """One FMU instance with a logger that keeps its messages, and raw, status-checked FMI calls."""
@@ -93,8 +113,11 @@ class Instance:
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
         self.time = 0.0
+        self._environment = next(_environments)
+        _LOGGING_INSTANCES[self._environment] = self
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = _DISPATCH_LOG
+        self._callbacks.componentEnvironment = self._environment
         addLoggerProxy(ctypes.byref(self._callbacks))
         self._fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=str(_EXTRACTED.directory(fmu)),
                               modelIdentifier=self.description.coSimulation.modelIdentifier,
@@ -102,9 +125,6 @@ class Instance:
         self._raw = self._fmu._functions  # the C functions, without fmpy's per-call checks
         self.component = None
         self.initialized = False
-
-    def _log(self, env, instance_name, status, category, message):
-        self.messages.append(message.decode("utf-8", "replace") if message else "")
 
     def check(self, call: str, status: int) -> None:
         if status > 1:
@@ -147,6 +167,7 @@ class Instance:
             self._raw["fmi2FreeInstance"](self.component)
             self.component = None
         self._fmu.freeLibrary()
+        _LOGGING_INSTANCES.pop(self._environment, None)
 
 
 class _Transfer:
