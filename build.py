@@ -3,6 +3,9 @@
     python build.py            build what changed
     python build.py --force    rebuild everything
 
+It also builds the papers' main loops as container FMUs of those FMUs (fmus/RepetitiveLoop.fmu,
+ShapedPIDLoop.fmu, ContourLoop.fmu), so `fmpy simulate` runs a whole closed loop.
+
 A model is a file in models/ that defines a subclass of ``ServoSlave``. Each FMU packs its model
 module, the shared glue and the local modules the model imports. An FMU is rebuilt only when
 the hash of everything that goes into it changes (recorded in fmus/.build-hashes.json). Every
@@ -123,11 +126,21 @@ def build(force: bool = False) -> list[Path]:
     return fmus
 
 
+def build_loops() -> list[Path]:
+    """The papers' closed loops as fmpy container FMUs (fmus/<Loop>.fmu), from the single FMUs."""
+    sys.path.insert(0, str(ROOT / "pysrc"))
+    try:
+        from cosim.loop_fmus import build_loop_fmus
+    finally:
+        sys.path.remove(str(ROOT / "pysrc"))
+    return build_loop_fmus(FMUS)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--force", action="store_true", help="rebuild every FMU")
     args = parser.parse_args()
-    fmus = build(force=args.force)
+    fmus = build(force=args.force) + build_loops()
     print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/")
 
 

@@ -29,6 +29,7 @@ import pytest
 from fmpy import extract, read_model_description
 
 import fmi_export
+from cosim.loop_fmus import LOOP_FMU_FILES
 
 C_HOST_SOURCE = pathlib.Path(__file__).parent / "c_host" / "fmi2_host.c"
 VALGRIND_SUPPRESSIONS = pathlib.Path(__file__).parent / "c_host" / "valgrind.supp"
@@ -39,7 +40,8 @@ WORKERS = 2
 
 
 def _fmus(fmu_dir: pathlib.Path) -> list[pathlib.Path]:
-    fmus = sorted(pathlib.Path(fmu_dir).glob("*.fmu"))
+    fmus = sorted(path for path in pathlib.Path(fmu_dir).glob("*.fmu")
+                  if path.name not in LOOP_FMU_FILES)
     assert fmus, f"no FMU in {fmu_dir}"
     return fmus
 
