@@ -8,6 +8,7 @@ import pytest
 
 from cosim.experiments import rc
 from cosim.report import write_report
+from cosim.testing import assert_below
 
 
 @pytest.fixture(scope="module")
@@ -31,15 +32,19 @@ def test_every_row_is_a_finite_number_or_a_word(report):
 
 def test_repetitive_control_learns_the_periodic_reference(report):
     _, rows, _ = report
-    assert ours(rows, "rc.rms_error.period10") < ours(rows, "rc.rms_error.period1") / 5
-    assert ours(rows, "rc.rms_error.period2") < ours(rows, "rc.rms_error.period1")
+    assert_below(ours(rows, "rc.rms_error.period10"), ours(rows, "rc.rms_error.period1") / 5,
+                 "RMS error in period 10 (limit: period 1 / 5)", "m")
+    assert_below(ours(rows, "rc.rms_error.period2"), ours(rows, "rc.rms_error.period1"),
+                 "RMS error in period 2 (limit: period 1)", "m")
     # the repetitive path is what learns: C1 alone does not improve from period to period
-    assert ours(rows, "rc.rms_error.period10") < ours(rows, "rc.pd_only.rms_error.period10") / 3
+    assert_below(ours(rows, "rc.rms_error.period10"), ours(rows, "rc.pd_only.rms_error.period10") / 3,
+                 "RMS error in period 10 (limit: PD alone / 3)", "m")
 
 
 def test_repetitive_control_is_robust_to_lighter_masses_and_softer_springs(report):
     _, rows, _ = report
-    assert ours(rows, "rc.robust.rms_error.period10") < ours(rows, "rc.robust.rms_error.period1") / 5
+    assert_below(ours(rows, "rc.robust.rms_error.period10"), ours(rows, "rc.robust.rms_error.period1") / 5,
+                 "RMS error in period 10 with -20 % masses and springs (limit: period 1 / 5)", "m")
 
 
 def test_lq_lags_the_reference_and_the_repetitive_loop_does_not(report):

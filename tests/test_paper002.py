@@ -11,6 +11,7 @@ from cosim.design import ccc as model
 from cosim.design.ccc import GAIN_SETS, OVERSHOOT_ANGLE_Y_DEG, TUNING_ANGLE_DEG
 from cosim.experiments import ccc
 from cosim.report import write_report
+from cosim.testing import assert_below
 
 SETS = ("uncoupled", "trial", "paper_optimal", "ours")
 #: the 1 ms FMU loop and the continuous model give the 45 deg contour error within this fraction
@@ -105,7 +106,8 @@ def test_cross_coupling_reduces_the_circle_error(report):
     _, _, rows, _ = report
     uncoupled = ours(rows, "ccc.circle.max_contour_error.uncoupled")
     for name in ("trial", "paper_optimal", "ours"):
-        assert ours(rows, f"ccc.circle.max_contour_error.{name}") < uncoupled, name
+        assert_below(ours(rows, f"ccc.circle.max_contour_error.{name}"), uncoupled,
+                     f"circle contour error of {name} (limit: uncoupled)", "um")
     # the polygon's sag (0.24 um) is far below every loop's error: the measure is the loop's
     assert min(ours(rows, f"ccc.circle.max_contour_error.{n}") for n in SETS) > 1.0
 
