@@ -183,8 +183,8 @@ reproduces both the printed Phi_p (eq. 22, to its 4 decimals) and the printed K 
 it is co-simulated too, its rows carry its name. `coupling_spring_784` reproduces Phi_p only
 (design rows). The search and the readings tried are in `cosim/design/table1_readings.py`.
 
-Read with the numbers: the paper ignores the driver's +/-5 V; its 1 m reference needs hundreds of
-volts just to hold against the springs (`holding_voltage`), so with the limit on the loop cannot
+Read with the numbers: the paper ignores the driver's +/-5 V; its 1 m reference needs many times
+that just to hold against the springs (`holding_voltage`), so with the limit on the loop cannot
 track at all (`rc.limited.*`). Scaling masses and springs by 0.8 leaves A unchanged and raises only
 the input gain M/m1 by 25 %, which is why the robust run differs little. The printed prefilter
 721.03 is our unit-DC-gain Nbar times M/m1; with it the printed design has a DC gain of about 2.
