@@ -27,14 +27,14 @@ the line through the commanded point) and eq. 2 on a circle (the distance to the
 (x0, y0) minus R); eq. 5 is its approximation for R >> |e|.
 
 Discretisation: as PIDController, backward Euler (s -> (1 - z^-1)/h) for the three PIDs at the
-sample time h; see pid_controller.py for why. The PID law is repeated here on purpose: FMU model
-modules share nothing but fmu_glue.
+sample time h (the shared pid_law module); see pid_controller.py for why.
 """
 from __future__ import annotations
 
 import math
 
 from fmu_glue import ServoSlave, Var, experiment
+from pid_law import PIDLaw, check_step
 
 LINE, CIRCLE = 0, 1  # path_type codes sent by ContourReference
 
@@ -69,33 +69,6 @@ def circular_contour_error(e_x, e_y, theta, radius):
 def exact_circular_contour_error(x_p, y_p, x_0, y_0, radius):
     """Eq. 2: distance of the actual position from the centre minus R (mm), positive outside."""
     return math.hypot(x_p - x_0, y_p - y_0) - radius
-
-
-class PIDLaw:
-    """Kp + Ki/s + Kd s/(tau s + 1) by backward Euler at sample time h (s), zero initial state.
-
-        I_k = I_(k-1) + h e_k,   D_k = (tau D_(k-1) + Kd (e_k - e_(k-1))) / (tau + h),
-        u_k = Kp e_k + Ki I_k + D_k
-    """
-
-    def __init__(self, kp, ki, kd, tau, h):
-        self.kp, self.ki, self.kd, self.tau, self.h = kp, ki, kd, tau, h
-        self.integral = 0.0
-        self.derivative = 0.0
-        self.last_error = 0.0
-
-    def _derivative(self, error):
-        return (self.tau * self.derivative + self.kd * (error - self.last_error)) / (self.tau + self.h)
-
-    def output(self, error):
-        """u_k from e_k and the state; no state change."""
-        return self.kp * error + self.ki * (self.integral + self.h * error) + self._derivative(error)
-
-    def advance(self, error):
-        """Move from sample k to k+1 given e_k."""
-        self.derivative = self._derivative(error)
-        self.integral += self.h * error
-        self.last_error = error
 
 
 class CrossCoupledLaw:
@@ -203,9 +176,6 @@ class CrossCoupledController(ServoSlave):
         return self.yc - self.yp
 
     def do_step(self, current_time, step_size):
-        if abs(step_size - self.sample_time) > 1e-9 * self.sample_time:
-            raise ValueError(f"communication step {step_size:g} s differs from sample_time = "
-                             f"{self.sample_time:g} s, the step the controller is discretised at; "
-                             "set sample_time to the communication step")
+        check_step(step_size, self.sample_time)
         self._law.advance(*self._errors_and_gains())
         return True

@@ -17,7 +17,7 @@ from fmpy.validation import validate_fmu
 from scipy.signal import lfilter
 
 import cross_coupled_controller as ccc
-import pid_controller
+import pid_law
 from contour_reference import (CIRCLE, CIRCLE_PATH, CORNER_PATH, LINE, LINE_PATH, POLYGON_PATH,
                                contour_path, feed_speed, polygon_vertices)
 from servo_axis import axis_matrices, axis_step_matrices
@@ -36,7 +36,7 @@ UNCOUPLED = dict(Kpx=140.0, Kix=0.1, Kdx=0.1, Kpy=130.0, Kiy=0.1, Kdy=0.1)
 TRIAL = dict(UNCOUPLED, Kpc=200.0, Kic=0.5, Kdc=0.5)
 OPTIMAL = dict(Kpx=135.43, Kix=0.09222, Kdx=0.14559, Kpy=135.21, Kiy=0.32086, Kdy=0.07940,
                Kpc=82.77675, Kic=0.00051, Kdc=0.5106)
-PID_LAWS = [pid_controller.PIDLaw, ccc.PIDLaw]
+PID_LAWS = [pid_law.PIDLaw]  # the one law both controller FMUs pack
 
 
 def pid_tf(kp, ki, kd, tau):
@@ -80,7 +80,7 @@ def test_axis_step_is_exact_for_a_held_voltage():
         assert x[0] == pytest.approx(n / m * u * (t - (1 - math.exp(-m * t)) / m), rel=1e-11)
 
 
-# --- PID laws (the PIDController's and the CrossCoupledController's copy) --------------------
+# --- the PID law of PIDController and CrossCoupledController ---------------------------------
 
 @pytest.mark.parametrize("law_class", PID_LAWS)
 @pytest.mark.parametrize("gains", [(140.0, 0.1, 0.1, 0.01), (82.8, 0.5, 0.51, 0.0005),
@@ -123,9 +123,9 @@ def test_pid_output_leaves_the_state_alone(law_class):
 
 
 def test_step_size_other_than_the_sample_time_is_refused():
-    pid_controller.check_step(1e-3, 1e-3)
+    pid_law.check_step(1e-3, 1e-3)
     with pytest.raises(ValueError, match=r"communication step 0.002 s differs from sample_time = 0.001 s"):
-        pid_controller.check_step(2e-3, 1e-3)
+        pid_law.check_step(2e-3, 1e-3)
 
 
 # --- contour error and the cross-coupled law -------------------------------------------------
@@ -216,7 +216,7 @@ def test_cross_coupled_law_without_coupling_gains_is_two_pids():
     law = ccc.CrossCoupledLaw(ccc.PIDLaw(140.0, 0.1, 0.1, 0.01, H),
                               ccc.PIDLaw(130.0, 0.1, 0.1, 0.01, H),
                               ccc.PIDLaw(0.0, 0.0, 0.0, 0.01, H))
-    px, py = (pid_controller.PIDLaw(kp, 0.1, 0.1, 0.01, H) for kp in (140.0, 130.0))
+    px, py = (pid_law.PIDLaw(kp, 0.1, 0.1, 0.01, H) for kp in (140.0, 130.0))
     for e_x, e_y in np.random.default_rng(6).normal(size=(50, 2)):
         assert law.outputs(e_x, e_y, 0.6, 0.8)[:2] == (px.output(e_x), py.output(e_y))
         law.advance(e_x, e_y, 0.6, 0.8)
