@@ -409,6 +409,7 @@ def _run(system, instances, transfers, names, columns, n_steps, start_time, timi
     finally:
         rows = recorder.close()
     wall = clock.perf_counter() - started
-    time = start_time + h * np.arange(0, n_steps + 1, output_interval)
+    # streamed rows carry their own time column; keeping a time array would grow with the run
+    time = start_time + h * np.arange(0, n_steps + 1, output_interval) if sink is None else np.empty(0)
     info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, **({"calls": seconds} if timing else {})}
     return Result(time, recorded_names, rows, timing=info, path=None if sink is None else Path(sink))
