@@ -43,6 +43,21 @@ class Row:
         return None
 
 
+def verdict(paper: Value, ours: Value, rel: float = 0.1, abs_tol: float = 0.0) -> str:
+    """``matches`` when ours is within max(rel |paper|, abs_tol) of the paper's number, else
+    ``differs``; ``no paper value`` when the paper prints none."""
+    if paper is None:
+        return "no paper value"
+    if not isinstance(ours, (int, float)):
+        return "differs"
+    return "matches" if abs(ours - paper) <= max(rel * abs(paper), abs_tol) else "differs"
+
+
+def number_or_diverges(value: float) -> Value:
+    """The value where finite, the word ``diverges`` for an unbounded (inf) metric."""
+    return value if math.isfinite(value) else "diverges"
+
+
 def _json_value(value: Value) -> Value:
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)

@@ -36,7 +36,7 @@ from cosim.design.ccc import (FEEDRATE_M_PER_MIN, GAIN_SETS, HORIZON_S, PLANT,
                               PLANT_UNCERTAINTY, CCCGains, ModelMetrics, XYPlant,
                               kharitonov_analysis, linear_contour_error, model_metrics)
 from cosim.design.kharitonov import PAPER_NAMES
-from cosim.report import Row
+from cosim.report import Row, number_or_diverges, verdict
 
 #: x^L, x^U of eq. 18 (the paper states none): every gain set of the paper lies inside
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
@@ -203,18 +203,6 @@ def objective_value(gains: CCCGains, initial: Optional[CCCGains] = None,
 
 # --- report rows --------------------------------------------------------------------------
 
-def _number_or_diverges(value: float):
-    return value if math.isfinite(value) else "diverges"
-
-
-def _verdict(paper, ours, rel: float = 0.1, abs_tol: float = 0.0) -> str:
-    if paper is None:
-        return "no paper value"
-    if not isinstance(ours, (int, float)):
-        return "differs"
-    return "matches" if abs(ours - paper) <= max(rel * abs(paper), abs_tol) else "differs"
-
-
 def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -> list[Row]:
     """Rows of Tables 3-4 on the linear model for ``uncoupled``, ``trial``, ``paper_optimal``
     and ``ours`` (``tuning.gains``; ``tune()`` is run when ``tuning`` is None)."""
@@ -233,7 +221,7 @@ def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -
                 ("overshoot_x85", "overshoot_x85", "%", m.overshoot_x85_pct, 0.05),
                 ("overshoot_y5", "overshoot_y5", "%", m.overshoot_y5_pct, 0.05)):
             paper = printed.get(table_key)
-            ours = _number_or_diverges(value)
+            ours = number_or_diverges(value)
             note = ("paper value is its own SQP optimum" if name == "ours" and paper is not None
                     else "")
             band = {"settling_x": m.band_settling_x_s, "settling_y": m.band_settling_y_s}.get(key)
@@ -250,7 +238,7 @@ def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -
             if key.startswith("overshoot") and paper is not None:
                 note = (note + "; " if note else "") + "paper prints 0 (rounded); 0.05 % tolerance"
             rows.append(Row(metric=f"ccc.{key}.{name}.model", unit=unit, paper=paper, ours=ours,
-                            verdict=_verdict(paper, ours, abs_tol=tol), note=note))
+                            verdict=verdict(paper, ours, abs_tol=tol), note=note))
         kh = kharitonov_analysis(gains, plant)
         word = "stable" if kh.robustly_stable else "not stable"
         paper = printed.get("kharitonov")
@@ -273,10 +261,10 @@ def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -
     paper_gains_f = objective_value(GAIN_SETS["paper_optimal"], plant=plant)
     rows += [
         Row(metric="ccc.sqp.objective", unit="", paper=round(paper_f, 4), ours=tuning.objective,
-            verdict=_verdict(paper_f, tuning.objective),
+            verdict=verdict(paper_f, tuning.objective),
             note="paper value from its printed Table 4; F = 1 at the initial design"),
         Row(metric="ccc.sqp.objective.paper_optimal.model", unit="", paper=round(paper_f, 4),
-            ours=paper_gains_f, verdict=_verdict(paper_f, paper_gains_f),
+            ours=paper_gains_f, verdict=verdict(paper_f, paper_gains_f),
             note="F of the paper's optimal gains on our model"),
     ]
     rows += [Row(metric=f"ccc.sqp.constraint.{name}", unit="1/s" if i < 4 else "%", paper=None,

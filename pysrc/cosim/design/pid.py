@@ -41,7 +41,7 @@ import control
 import numpy as np
 from scipy import optimize
 
-from cosim.report import Row
+from cosim.report import Row, verdict
 
 
 class NoFeasibleGainError(ValueError):
@@ -506,16 +506,12 @@ def benchmark_design() -> PidDesign:
                       error_plants=[dataclasses.replace(BENCHMARK, k=0.9 * BENCHMARK.k)])
 
 
-def _verdict(paper: float, ours: float, tolerance: float) -> str:
-    return "matches" if abs(ours - paper) <= tolerance * abs(paper) else "differs"
-
-
 def _sec31_rows() -> list[Row]:
     rows = []
 
     def kd_row(metric, plant, zero, paper, note, tolerance=0.002):
         ours = plant.m1 * min_stable_gain(plant, zero) / plant.gain
-        rows.append(Row(metric, "N s/m", paper, ours, _verdict(paper, ours, tolerance), note))
+        rows.append(Row(metric, "N s/m", paper, ours, verdict(paper, ours, tolerance), note))
         return ours
 
     as_kd = "the paper's gain axis is m1 K_L = K_D (eq. 14's K_L is 1/m1 times this)"
@@ -533,11 +529,11 @@ def _sec31_rows() -> list[Row]:
                                      [by_size[0], by_size[2], by_size[1]]):
         ours = LIGHT_TOOL.m1 * crossing.gain
         rows.append(Row(f"pid.sec31.light_tool.zero_120.{name}", "N s/m", paper, ours,
-                        _verdict(paper, ours, 0.002),
+                        verdict(paper, ours, 0.002),
                         f"crossing at w = {crossing.omega:.4g} rad/s; {as_kd}"))
     rows.append(Row("pid.sec31.light_tool.zero_120.klmin", "N s/m", 57.4,
                     LIGHT_TOOL.m1 * min_stable_gain(LIGHT_TOOL, zero_120),
-                    _verdict(57.4, LIGHT_TOOL.m1 * min_stable_gain(LIGHT_TOOL, zero_120), 0.002),
+                    verdict(57.4, LIGHT_TOOL.m1 * min_stable_gain(LIGHT_TOOL, zero_120), 0.002),
                     "K1, the largest crossing, opens the unbounded stable range"))
 
     text_zero = "the text and Fig. 7 say z = -20+50i, but the printed gains follow from z = -20+120i"
@@ -560,7 +556,7 @@ def _sec31_rows() -> list[Row]:
                    zero_120, 36.95, "exact K_Lmin / g_a with g_a = 0.8 (the paper's own rule)")
     rule = nominal * 1.2
     rows.append(Row("pid.sec31.heavy_tool.gain_m20.paper_rule", "N s/m", 36.95, rule,
-                    _verdict(36.95, rule, 0.002),
+                    verdict(36.95, rule, 0.002),
                     f"the printed number is K_Lmin (1 - delta/100) = 1.2 K_Lmin, not K_Lmin / g_a = "
                     f"{exact:.4g}: with g_a = 0.8 it gives a loop gain {0.8 * rule:.4g} below the "
                     f"crossing {nominal:.4g}, i.e. unstable"))
@@ -579,20 +575,20 @@ def _benchmark_rows() -> list[Row]:
     ours = design.dominant
     gap = 100.0 * (ours.omega_c - ours.omega_r) / ours.omega_c
     rows = [
-        Row("pid.benchmark.klmin_stability", "1/s", 0.988, kl_nominal, _verdict(0.988, kl_nominal, 0.001),
+        Row("pid.benchmark.klmin_stability", "1/s", 0.988, kl_nominal, verdict(0.988, kl_nominal, 0.001),
             "imaginary-axis crossing at w = 0.5657 rad/s, m1 = m2 = k = 1, b = 0, z = -0.4+0.4i"),
-        Row("pid.benchmark.klmin_spring_error", "1/s", 1.021, kl_spring, _verdict(1.021, kl_spring, 0.001),
+        Row("pid.benchmark.klmin_spring_error", "1/s", 1.021, kl_spring, verdict(1.021, kl_spring, 0.001),
             f"spring k 10 % low (k = 0.9); k 10 % high gives {kl_spring_high:.4g}, the natural "
             f"frequency 10 % low {kl_freq_low:.4g}: the printed value is the low spring"),
         Row("pid.benchmark.closeness_gain", "1/s", 4.70, design.kl_closeness.gain,
-            _verdict(4.70, design.kl_closeness.gain, 0.005),
+            verdict(4.70, design.kl_closeness.gain, 0.005),
             f"exact {design.kl_closeness.how} of |P_CL| = 0.9 |Z_P|; the paper's 4.70 gives "
             f"|P_C1| = {at_paper.omega_c:.4f} > 0.9, i.e. a gain past the boundary"),
-        Row("pid.benchmark.kd", "N s/m", 4.70, design.kd, _verdict(4.70, design.kd, 0.005),
+        Row("pid.benchmark.kd", "N s/m", 4.70, design.kd, verdict(4.70, design.kd, 0.005),
             "K_D = m1 max(K_L stability, K_L closeness), m1 = 1"),
-        Row("pid.benchmark.kp", "N/m", 3.76, design.kp, _verdict(3.76, design.kp, 0.005),
+        Row("pid.benchmark.kp", "N/m", 3.76, design.kp, verdict(3.76, design.kp, 0.005),
             "K_p = 0.8 K_D (eq. 22)"),
-        Row("pid.benchmark.ki", "N/(m s)", 1.50, design.ki, _verdict(1.50, design.ki, 0.005),
+        Row("pid.benchmark.ki", "N/(m s)", 1.50, design.ki, verdict(1.50, design.ki, 0.005),
             "K_i = 0.32 K_D (eq. 22)"),
     ]
     for name, paper, value, unit, tolerance in [
@@ -601,7 +597,7 @@ def _benchmark_rows() -> list[Row]:
             ("theta_c", 85.2, ours.theta_deg, "deg", 0.0006),
             ("omega_c", 0.9048, ours.omega_c, "rad/s", 0.0005),
             ("omega_r", 0.8984, ours.omega_r, "rad/s", 0.0005)]:
-        rows.append(Row(f"pid.benchmark.{name}", unit, paper, value, _verdict(paper, value, tolerance),
+        rows.append(Row(f"pid.benchmark.{name}", unit, paper, value, verdict(paper, value, tolerance),
                         f"least-damped closed-loop pole at our K_L = {design.kl:.4f}"))
     for name, paper, value, unit, tolerance in [
             ("pc1_real", -0.0756, at_paper.pole.real, "rad/s", 0.005),
@@ -610,13 +606,13 @@ def _benchmark_rows() -> list[Row]:
             ("omega_c", 0.9048, at_paper.omega_c, "rad/s", 0.0005),
             ("omega_r", 0.8984, at_paper.omega_r, "rad/s", 0.0005)]:
         rows.append(Row(f"pid.benchmark.at_paper_gain.{name}", unit, paper, value,
-                        _verdict(paper, value, tolerance),
+                        verdict(paper, value, tolerance),
                         "the same quantity at the paper's K_L = 4.70: its printed values follow"))
     paper_gap = 100.0 * (at_paper.omega_c - at_paper.omega_r) / at_paper.omega_c
-    rows.append(Row("pid.benchmark.omega_gap", "%", 0.7, gap, _verdict(0.7, gap, 0.1),
+    rows.append(Row("pid.benchmark.omega_gap", "%", 0.7, gap, verdict(0.7, gap, 0.1),
                     "(omega_c - omega_r) / omega_c at our K_L"))
     rows.append(Row("pid.benchmark.at_paper_gain.omega_gap", "%", 0.7, paper_gap,
-                    _verdict(0.7, paper_gap, 0.1), "the same at the paper's K_L = 4.70"))
+                    verdict(0.7, paper_gap, 0.1), "the same at the paper's K_L = 4.70"))
     for index, crossing in enumerate(design.crossings, start=1):
         rows.append(Row(f"pid.benchmark.pc{index}_gain", "1/s", None, crossing.gain, "",
                         f"P_C{index} = {crossing.pole.real:.4f}{crossing.pole.imag:+.4f}i on "

@@ -32,7 +32,7 @@ from ..design.kharitonov import PAPER_NAMES  # noqa: E402
 from ..loops_contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
                              radial_error, uncoupled_loop)
 from ..master import Result, simulate  # noqa: E402
-from ..report import Row  # noqa: E402
+from ..report import Row, number_or_diverges, verdict as paper_verdict  # noqa: E402
 from ..system import System  # noqa: E402
 
 STEP_S = 1e-3  # the communication step of every run
@@ -116,18 +116,6 @@ def corner_distance(x: np.ndarray, y: np.ndarray, leg: float = CORNER_LEG_MM) ->
     return np.minimum(on_first, on_second)
 
 
-def _verdict(paper, ours, rel: float = 0.1, abs_tol: float = 0.0) -> str:
-    if paper is None:
-        return "no paper value"
-    if not isinstance(ours, (int, float)):
-        return "differs"
-    return "matches" if abs(ours - paper) <= max(rel * abs(paper), abs_tol) else "differs"
-
-
-def _number(value: float):
-    return value if math.isfinite(value) else "diverges"
-
-
 def _printed(name: str) -> dict:
     """Table 4 values a set is compared with: ours with the paper's own optimum."""
     return PAPER_TABLE4.get("paper_optimal" if name == "ours" else name, {})
@@ -148,10 +136,10 @@ def _line_rows(name, gains, out_dir, curves) -> dict[str, list[Row]]:
     note = (f"1 ms FMU loop, max abs(eps) over t <= {HORIZON_S:g} s (the model's window); "
             f"{whole:.4g} mm over the whole 20 mm move; cosim / model - 1 = "
             f"{100 * (cosim / linear - 1):+.1f} % (the sampling)")
-    ours = _number(cosim)
+    ours = number_or_diverges(cosim)
     return {f"ccc.linear45.max_contour_error.{name}.model": [Row(
         f"ccc.linear45.max_contour_error.{name}.cosim", "mm", paper, ours,
-        _verdict(paper, ours), note)]}
+        paper_verdict(paper, ours), note)]}
 
 
 def _step_rows(name, gains, responses, fine_values) -> dict[str, list[Row]]:
@@ -185,9 +173,9 @@ def _step_rows(name, gains, responses, fine_values) -> dict[str, list[Row]]:
                     + ("; paper prints 0 (rounded); 0.05 % tolerance" if paper is not None else ""))
         fine_values[name, key] = fine
         note += f"; the same FMUs at h = {1e3 * FINE_STEP_S:g} ms: {fine:.4g} {unit}"
-        ours = "diverges" if diverged(p - 1.0) else _number(value)
+        ours = "diverges" if diverged(p - 1.0) else number_or_diverges(value)
         after[f"ccc.{key}.{name}.model"] = [Row(f"ccc.{key}.{name}.cosim", unit, paper, ours,
-                                                _verdict(paper, ours, abs_tol=tol), note)]
+                                                paper_verdict(paper, ours, abs_tol=tol), note)]
     return after
 
 
@@ -214,18 +202,18 @@ def _circle_rows(sets, out_dir, circles) -> list[Row]:
             verdict = "matches (below 1 um)" if peaks[name] < 1.0 else "differs (paper: below 1 um)"
             note += "; paper value: simulation, below 1 um (Fig. 6)"
         else:
-            verdict = _verdict(paper, peaks[name])
+            verdict = paper_verdict(paper, peaks[name])
             if paper is not None:
                 note += "; paper value: simulation (Fig. 6)"
         if experiment is not None:
             note += f"; the experiment (Fig. 8) gave {experiment:g} um"
         rows.append(Row(f"ccc.circle.max_contour_error.{name}", "um", paper,
-                        _number(peaks[name]), verdict, note))
+                        number_or_diverges(peaks[name]), verdict, note))
     for name in ("trial", "paper_optimal", "ours"):
         reduction = 100 * (1 - peaks[name] / peaks["uncoupled"])
         printed = {"trial": 100 * (1 - 8 / 17), "paper_optimal": 88.0}.get(name)
         rows.append(Row(f"ccc.circle.reduction.{name}", "%",
-                        None if printed is None else round(printed, 1), _number(reduction),
+                        None if printed is None else round(printed, 1), number_or_diverges(reduction),
                         "no paper value" if printed is None else
                         ("matches" if abs(reduction - printed) <= 10 else "differs"),
                         "circle error below the uncoupled set's; paper value from the "
@@ -245,7 +233,7 @@ def _circle_rows(sets, out_dir, circles) -> list[Row]:
                 verdict = "as paper" if peak_um < peaks["uncoupled"] else "differs"
                 claim = "paper: an error appears, still below the uncoupled identified loop"
             rows.append(Row(
-                f"ccc.circle.max_contour_error.{name}.{case}", "um", None, _number(peak_um),
+                f"ccc.circle.max_contour_error.{name}.{case}", "um", None, number_or_diverges(peak_um),
                 verdict,
                 f"{claim}; x: m {x_axis['m']:g}, n {x_axis['n']:g}; y: m {y_axis['m']:g}, "
                 f"n {y_axis['n']:g}; identified {peaks[name]:.3g} um"))
@@ -286,7 +274,7 @@ def _corner_rows(sets, out_dir, corners) -> list[Row]:
                 verdict = "no paper value"
             else:
                 verdict = f"as paper ({claim[0]})" if claim[1] else f"differs (paper: {claim[0]})"
-            rows.append(Row(f"ccc.corner.{key}.{name}", "um", None, _number(values[name]), verdict,
+            rows.append(Row(f"ccc.corner.{key}.{name}", "um", None, number_or_diverges(values[name]), verdict,
                             notes[key] + "; Fig. 9 shows it without numbers"))
     return rows
 
@@ -315,7 +303,7 @@ def _demo_rows(out_dir) -> list[Row]:
                 "stable" if kh.robustly_stable else "not stable", "",
                 f"paper optimum with {what}; largest real part 1/s: {parts}"),
             Row(f"ccc.linear45.max_contour_error.{name}.model", "mm", None,
-                _number(metrics.max_contour_error_mm), "",
+                number_or_diverges(metrics.max_contour_error_mm), "",
                 f"continuous eq. 11; nominal largest real part {metrics.max_real_part:.3g} 1/s"),
             Row(f"ccc.linear45.max_contour_error.{name}.cosim", "mm", None, cosim, "",
                 f"1 ms FMU loop; {cosim_note}"),
