@@ -136,27 +136,20 @@ class CrossCoupledController(ServoSlave):
     )
 
     def prepare(self):
-        self._law = self._new_law()
-
-    def _new_law(self):
         h = self.sample_time
-        return CrossCoupledLaw(PIDLaw(self.Kpx, self.Kix, self.Kdx, self.tau_dx, h),
-                               PIDLaw(self.Kpy, self.Kiy, self.Kdy, self.tau_dy, h),
-                               PIDLaw(self.Kpc, self.Kic, self.Kdc, self.tau_dc, h))
-
-    def _current_law(self):
-        # Outputs are InitialUnknowns: readable in initialization mode, from the zero state.
-        return self._law if self._initialised else self._new_law()
+        self._law = CrossCoupledLaw(PIDLaw(self.Kpx, self.Kix, self.Kdx, self.tau_dx, h),
+                                    PIDLaw(self.Kpy, self.Kiy, self.Kdy, self.tau_dy, h),
+                                    PIDLaw(self.Kpc, self.Kic, self.Kdc, self.tau_dc, h))
 
     def _errors_and_gains(self):
         e_x, e_y = self.xc - self.xp, self.yc - self.yp
         return (e_x, e_y, *coupling_gains(self.path_type, self.theta, e_x, e_y, self.R))
 
     def _get_ux(self):
-        return self._current_law().outputs(*self._errors_and_gains())[0]
+        return self._law.outputs(*self._errors_and_gains())[0]
 
     def _get_uy(self):
-        return self._current_law().outputs(*self._errors_and_gains())[1]
+        return self._law.outputs(*self._errors_and_gains())[1]
 
     def _get_eps(self):
         e_x, e_y, _, _ = self._errors_and_gains()

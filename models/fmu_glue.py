@@ -99,6 +99,7 @@ class ServoSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self._declared = {v.name: v for v in self.variables}
         self._initialised = False
+        self._initialising = False
         for var in self.variables:
             setattr(self, var.name, var.start)
             causality, variability = _CAUSALITY[var.kind]
@@ -120,17 +121,21 @@ class ServoSlave(Fmi2Slave):
                                  "initialisation; set it before exitInitializationMode")
             var.check(value)
             setattr(self, var.name, value)
+            if self._initialising and var.kind in ("parameter", "tunable"):
+                self.prepare()
         return set_value
 
     def enter_initialization_mode(self):
         # Importers may read outputs in initialisation mode: give them values derived from the
-        # parameters set so far (prepared again when initialisation ends).
+        # parameters as they stand, re-derived whenever one is set until initialisation ends.
+        self._initialising = True
         self.prepare()
 
     def exit_initialization_mode(self):
         for var in self.variables:
             var.check(getattr(self, var.name))
         self.prepare()
+        self._initialising = False
         self._initialised = True
 
     def prepare(self) -> None:

@@ -53,20 +53,13 @@ class PIDController(ServoSlave):
     )
 
     def prepare(self):
-        self._law = self._new_law()
-
-    def _new_law(self):
-        return PIDLaw(self.Kp, self.Ki, self.Kd, self.tau, self.sample_time)
-
-    def _current_law(self):
-        # Outputs are InitialUnknowns: readable in initialization mode, from the zero state.
-        return self._law if self._initialised else self._new_law()
+        self._law = PIDLaw(self.Kp, self.Ki, self.Kd, self.tau, self.sample_time)
 
     def _get_e(self):
         return self.r - self.y
 
     def _get_u(self):
-        return self._current_law().output(self._get_e()) + self.uff
+        return self._law.output(self._get_e()) + self.uff
 
     def do_step(self, current_time, step_size):
         check_step(step_size, self.sample_time)
