@@ -4,8 +4,9 @@
 
 Rows, each against its target:
   1. our master vs fmpy's own simulate_fmu, TwoMassPlant alone, 20 s at 1 ms (ours not slower)
-  2. each paper's FMU loop vs the same loop in plain numpy (within 5x); the numpy loops are
-     checked to equal the FMU loops sample for sample first, and the largest difference printed
+  2. each paper's FMU loop vs the same loop in plain numpy (within 5x), both returning the same
+     signals (the FMU loop records those; its time recording every output is in the note); the
+     largest difference between the two is printed
   3. the master's own time (outside the FMUs' get/set/doStep calls) as a share of each loop's
      wall time (under 25 %)
   4. a sweep of paper 000 (``cosim.sweep``) on 1 vs 2 local worker processes (1.8x on 2 cores)
@@ -138,15 +139,18 @@ def paper_loops(repeat: int) -> list[tuple]:
     }
     rows = []
     for label, (system, steps, numpy_run, names) in loops.items():
-        cosim_s, result = best_of(repeat, lambda: simulate(system, steps * STEP_S))
+        # the FMU loop records what the numpy loop returns; every output costs a read per step
+        cosim_s, result = best_of(repeat, lambda: simulate(system, steps * STEP_S, record=names))
+        every_s, _ = best_of(repeat, lambda: simulate(system, steps * STEP_S))
         numpy_s, signals = best_of(repeat, numpy_run)
         difference = max(float(np.max(np.abs(result[name] - signal)))
                          for name, signal in zip(names, signals, strict=True))
         rows.append((f"FMU loop / numpy loop, {label}", cosim_s / numpy_s, "<= 5",
                      cosim_s / numpy_s <= 5.0,
-                     f"FMU {cosim_s:.3f} s, numpy {numpy_s:.3f} s; max |difference| "
-                     f"{difference:.2g} ({', '.join(names)})"))
-        timed = simulate(system, steps * STEP_S, timing=True).timing
+                     f"FMU {cosim_s:.3f} s, numpy {numpy_s:.3f} s, both returning {', '.join(names)}; "
+                     f"max |difference| {difference:.2g}; FMU loop recording every output "
+                     f"{every_s:.3f} s ({every_s / numpy_s:.2f}x)"))
+        timed = simulate(system, steps * STEP_S, record=names, timing=True).timing
         share = 1.0 - sum(timed["calls"].values()) / timed["wall_s"]
         rows.append((f"master's own share of the time, {label}", 100 * share, "< 25 %",
                      share < 0.25, f"{timed['wall_s']:.3f} s with per-call timers, "

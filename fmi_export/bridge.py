@@ -93,6 +93,31 @@ def load_slave(resource_location, instance_name, visible, logger_address, requir
                logger=logger_address)
 
 
+def real_accessors(slave):
+    """The getters and setters of the slave's Real variables as two lists indexed by value
+    reference (None where a reference is not a Real or cannot be set), or None.
+
+    fmi2GetReal and fmi2SetReal call these directly instead of the slave's get_real and set_real,
+    which build a list per call. They do exactly what pythonfmu's own get_real and set_real do
+    for each reference (``float(var.getter())``, ``var.setter(value)``), so the lists are offered
+    only while the model class keeps those two methods as pythonfmu wrote them; a model that
+    overrides either is called through its method.
+    """
+    from pythonfmu import Fmi2Slave
+    from pythonfmu.variables import Real
+
+    model = type(slave)
+    if model.get_real is not Fmi2Slave.get_real or model.set_real is not Fmi2Slave.set_real:
+        return None
+    reals = {vr: var for vr, var in slave.vars.items() if isinstance(var, Real)}
+    size = max(reals, default=-1) + 1
+    getters, setters = [None] * size, [None] * size
+    for vr, var in reals.items():
+        getters[vr] = var.getter
+        setters[vr] = var.setter
+    return getters, setters
+
+
 def take_log(slave):
     """Empty the slave's log queue and return its messages as (status, category, text) tuples."""
     queue = slave.log_queue

@@ -65,7 +65,8 @@
     X(PyFloat_AsDouble) X(PyBool_FromLong) X(PyObject_IsTrue) X(PyList_New)  \
     X(PyList_SetItem) X(PySequence_Size) X(PySequence_GetItem)               \
     X(PyArg_ParseTuple) X(PyBytes_FromStringAndSize)                         \
-    X(PyBytes_AsStringAndSize)
+    X(PyBytes_AsStringAndSize) X(PyList_Size) X(PyList_GetItem)              \
+    X(PyNumber_Float) X(PyObject_CallFunctionObjArgs)
 
 #define DECLARE_API(name) __typeof__(&name) name;
 static struct {
@@ -95,6 +96,8 @@ typedef struct {
     char **categories; /* enabled by fmi2SetDebugLogging; none = all */
     size_t n_categories;
     PyObject *slave;   /* NULL only after a failed fmi2Reset */
+    PyObject *real_getters; /* list indexed by value reference: callable or None; NULL: none */
+    PyObject *real_setters; /* the same for setters */
     char **strings;    /* fmi2GetString results, valid until the next call */
     size_t n_strings;
     fmi2Real last_successful_time;
@@ -177,6 +180,12 @@ static PyObject *bridge_call(const char *function, PyObject *args)
 static void forward_log(const Instance *inst)
 {
     if (inst->slave == NULL) return;
+    /* Most calls log nothing: look at the queue's length before calling into Python. */
+    PyObject *queue = py.PyObject_GetAttrString(inst->slave, "log_queue");
+    Py_ssize_t queued = queue != NULL ? py.PySequence_Size(queue) : -1;
+    xdecref(queue);
+    if (queued == 0) return;
+    py.PyErr_Clear();
     PyObject *messages = bridge_call("take_log", py.Py_BuildValue("(O)", inst->slave));
     if (messages == NULL) {
         py.PyErr_Clear();
@@ -383,6 +392,39 @@ static PyObject *new_slave(Instance *inst)
                                         FMI_EXPORT_REQUIRED_MODULES));
 }
 
+/* Caches the slave's Real getters and setters (bridge.real_accessors), which fmi2GetReal and
+ * fmi2SetReal then call directly; without them every call goes through get_real and set_real. */
+static void bind_real_accessors(Instance *inst)
+{
+    PyObject *old_getters = inst->real_getters, *old_setters = inst->real_setters;
+    inst->real_getters = inst->real_setters = NULL;
+    xdecref(old_getters);
+    xdecref(old_setters);
+    if (inst->slave == NULL) return;
+    PyObject *accessors = bridge_call("real_accessors", py.Py_BuildValue("(O)", inst->slave));
+    PyObject *getters, *setters;
+    if (accessors != NULL && accessors != py.None && py.PyArg_ParseTuple(accessors, "OO", &getters, &setters)
+        && py.PyList_Size(getters) >= 0 && py.PyList_Size(setters) >= 0) {
+        py.Py_IncRef(getters);
+        py.Py_IncRef(setters);
+        inst->real_getters = getters;
+        inst->real_setters = setters;
+    }
+    py.PyErr_Clear();
+    xdecref(accessors);
+}
+
+/* 1 when the cached list has a callable for each of vr[0 .. nvr). */
+static int all_cached(PyObject *accessors, const fmi2ValueReference vr[], size_t nvr)
+{
+    if (accessors == NULL) return 0;
+    Py_ssize_t size = py.PyList_Size(accessors);
+    for (size_t i = 0; i < nvr; i++) {
+        if ((Py_ssize_t)vr[i] >= size || py.PyList_GetItem(accessors, (Py_ssize_t)vr[i]) == py.None) return 0;
+    }
+    return 1;
+}
+
 /* Entry check of every call on an instance; on success the caller holds the GIL. */
 static int enter(const Instance *inst, PyGILState_STATE *gil, fmi2Status *refusal, const char *where)
 {
@@ -492,6 +534,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         if (inst->slave == NULL) {
             python_failure(inst, fmi2Error, "fmi2Instantiate");
         } else {
+            bind_real_accessors(inst);
             forward_log(inst);
         }
     }
@@ -513,6 +556,8 @@ void fmi2FreeInstance(fmi2Component c)
     /* While the host's interpreter shuts down the model object is left to it. */
     if (python_alive()) {
         PyGILState_STATE gil = py.PyGILState_Ensure();
+        xdecref(inst->real_getters);
+        xdecref(inst->real_setters);
         xdecref(inst->slave);
         live_instances--;
         release_bridge_if_unused();
@@ -590,8 +635,11 @@ fmi2Status fmi2Reset(fmi2Component c)
     Instance *inst = c;
     ENTER(inst, "fmi2Reset");
     py.Py_DecRef(inst->slave);
+    inst->slave = NULL;
+    bind_real_accessors(inst); /* drops the old model's accessors */
     inst->slave = new_slave(inst);
     if (inst->slave == NULL) LEAVE(python_failure(inst, fmi2Fatal, "fmi2Reset: the model could not be created again"));
+    bind_real_accessors(inst);
     forward_log(inst);
     LEAVE(fmi2OK);
 }
@@ -661,6 +709,19 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = c;
     ENTER(inst, "fmi2GetReal");
     if (!valid_arrays(inst, nvr, vr, value, "fmi2GetReal")) LEAVE(fmi2Error);
+    if (all_cached(inst->real_getters, vr, nvr)) {
+        for (size_t i = 0; i < nvr; i++) { /* float(var.getter()), as pythonfmu's get_real */
+            PyObject *getter = py.PyList_GetItem(inst->real_getters, (Py_ssize_t)vr[i]);
+            PyObject *item = py.PyObject_CallObject(getter, NULL);
+            PyObject *number = item != NULL ? py.PyNumber_Float(item) : NULL;
+            xdecref(item);
+            if (number == NULL) LEAVE(python_failure(inst, fmi2Error, "get_real"));
+            value[i] = py.PyFloat_AsDouble(number);
+            py.Py_DecRef(number);
+        }
+        forward_log(inst);
+        LEAVE(fmi2OK);
+    }
     PyObject *values = get_values(inst, "get_real", vr, nvr);
     if (values != NULL) COPY_ITEMS(values, nvr, value, py.PyFloat_AsDouble);
     LEAVE(finish_get(inst, values, "get_real"));
@@ -740,6 +801,18 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Instance *inst = c;
     ENTER(inst, "fmi2SetReal");
     if (!valid_arrays(inst, nvr, vr, value, "fmi2SetReal")) LEAVE(fmi2Error);
+    if (all_cached(inst->real_setters, vr, nvr)) {
+        for (size_t i = 0; i < nvr; i++) { /* var.setter(value), as pythonfmu's set_real */
+            PyObject *setter = py.PyList_GetItem(inst->real_setters, (Py_ssize_t)vr[i]);
+            PyObject *number = py.PyFloat_FromDouble(value[i]);
+            PyObject *result = number != NULL ? py.PyObject_CallFunctionObjArgs(setter, number, NULL) : NULL;
+            xdecref(number);
+            if (result == NULL) LEAVE(python_failure(inst, fmi2Error, "set_real"));
+            py.Py_DecRef(result);
+        }
+        forward_log(inst);
+        LEAVE(fmi2OK);
+    }
     VALUE_LIST(values, nvr, py.PyFloat_FromDouble(value[i_]));
     LEAVE(set_values(inst, "set_real", vr, nvr, values));
 }

@@ -113,15 +113,21 @@ class ServoSlave(Fmi2Slave):
                                             setter=self._setter(var)))
 
     def _setter(self, var: Var):
-        def set_value(value):
-            if var.kind.endswith("output"):
+        if var.kind.endswith("output"):
+            def refuse(value):
                 raise ValueError(f"{var.name} is an output and cannot be set")
-            if var.kind == "parameter" and self._initialised:
-                raise ValueError(f"{var.name} is a fixed parameter and cannot change after "
+            return refuse
+        # decided once here, not on each of the thousands of sets per simulated second
+        fixed, rederives = var.kind == "parameter", var.kind in ("parameter", "tunable")
+        check, name = var.check, var.name
+
+        def set_value(value):
+            if fixed and self._initialised:
+                raise ValueError(f"{name} is a fixed parameter and cannot change after "
                                  "initialisation; set it before exitInitializationMode")
-            var.check(value)
-            setattr(self, var.name, value)
-            if self._initialising and var.kind in ("parameter", "tunable"):
+            check(value)
+            setattr(self, name, value)
+            if rederives and self._initialising:
                 self.prepare()
         return set_value
 

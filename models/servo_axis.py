@@ -54,7 +54,7 @@ class ServoAxis(ServoSlave):
         self._publish()
 
     def _publish(self):
-        self.p, self.v = (float(value) for value in self._x)
+        self.p, self.v = self._x.tolist()
 
     def do_step(self, current_time, step_size):
         if step_size != self._step_size:

@@ -76,7 +76,7 @@ class TwoMassPlant(ServoSlave):
         self._publish()
 
     def _publish(self):
-        self.x1, self.v1, self.x2, self.v2 = (float(value) for value in self._x)
+        self.x1, self.v1, self.x2, self.v2 = self._x.tolist()
 
     def _get_u_applied(self):
         return limit_input(self.u, self.limit_enabled, self.u_max)

@@ -30,6 +30,8 @@ from fmpy import extract, read_model_description
 
 import fmi_export
 from cosim.loop_fmus import LOOP_FMU_FILES
+from cosim.master import simulate
+from cosim.system import Component, System
 
 C_HOST_SOURCE = pathlib.Path(__file__).parent / "c_host" / "fmi2_host.c"
 VALGRIND_SUPPRESSIONS = pathlib.Path(__file__).parent / "c_host" / "valgrind.supp"
@@ -292,6 +294,14 @@ PROBE_MODEL = textwrap.dedent('''
                                         getter=lambda: self.gain * self.x if self.enabled else 0.0))
             self.register_variable(Integer("steps", causality=Fmi2Causality.output,
                                            variability=Fmi2Variability.discrete))
+            self.register_variable(Real("inverse", causality=Fmi2Causality.output,
+                                        getter=lambda: 1.0 / self.x))
+            self.register_variable(Real("checked", causality=Fmi2Causality.input,
+                                        getter=lambda: 0.0, setter=self._set_checked))
+
+        def _set_checked(self, value):
+            if value < 0:
+                raise ValueError(f"checked = {value} must be >= 0")
 
         def exit_initialization_mode(self):
             self.log(f"python {sys.version.split()[0]} prefix {sys.prefix}", Fmi2Status.warning)
@@ -365,8 +375,13 @@ PROBE_HOST = textwrap.dedent("""
         fmu.doStep(k * 1e-3, 1e-3)
     out["failing_step"] = status_of(fmu.doStep, 3e-3, 1e-3)
     out["bad_reference"] = status_of(fmu.getReal, [999])
+    out["refused_set"] = status_of(fmu.setReal, [vr["checked"]], [-1.0])
+    fmu.setReal([vr["x"]], [0.0])
+    out["failing_get"] = status_of(fmu.getReal, [vr["inverse"]])
     out["reset"] = status_of(fmu.reset)
     out["after_reset"] = [fmu.getInteger([vr["steps"]])[0], fmu.getString([vr["label"]])[0].decode()]
+    fmu.setReal([vr["x"]], [1.0])
+    out["after_reset_y"] = fmu.getReal([vr["y"]])[0]
     fmu.terminate()
     fmu.freeInstance()  # fmpy unloads the library here
     again = FMU2Slave(guid=md.guid, unzipDirectory=unpacked, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -428,9 +443,53 @@ def test_probe_python_exceptions_become_fmi2_error_with_the_traceback(probe_run)
     assert any("KeyError: 999" in m for m in errors)
 
 
+def test_probe_getter_and_setter_exceptions_become_fmi2_error_with_the_message(probe_run):
+    # fmi2GetReal and fmi2SetReal call the variables' getters and setters directly
+    assert probe_run["refused_set"] == 3
+    assert probe_run["failing_get"] == 3
+    errors = [m for s, c, m in probe_run["log"] if s == 3]
+    assert any(m.startswith("set_real:") and "ValueError: checked = -1.0 must be >= 0" in m for m in errors)
+    assert any(m.startswith("get_real:") and "ZeroDivisionError" in m for m in errors)
+
+
 def test_probe_reset_makes_a_fresh_model(probe_run):
     assert probe_run["reset"] == 0
     assert probe_run["after_reset"] == [0, "probe"]
+    assert probe_run["after_reset_y"] == 2.0  # the new model's gain 2, not the old one's 4
+
+
+OVERRIDING_MODEL = textwrap.dedent('''
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+    class OverridingProbe(Fmi2Slave):
+        """A model with get_real and set_real of its own: the export layer must call them."""
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.x = 0.0
+            self.register_variable(Real("x", causality=Fmi2Causality.input))
+            self.register_variable(Real("y", causality=Fmi2Causality.output, getter=lambda: self.x))
+
+        def get_real(self, vrs):
+            return [10.0 * value for value in super().get_real(vrs)]
+
+        def set_real(self, vrs, values):
+            super().set_real(vrs, [value + 1.0 for value in values])
+
+        def do_step(self, current_time, step_size):
+            return True
+''')
+
+
+def test_a_model_overriding_get_real_and_set_real_is_called_through_them(tmp_path):
+    (tmp_path / "OverridingProbe.py").write_text(OVERRIDING_MODEL)
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", "OverridingProbe.py", "-d", "."],
+                   cwd=tmp_path, check=True, capture_output=True)
+    fmu = tmp_path / "OverridingProbe.fmu"
+    fmi_export.repair_fmu(fmu, tmp_path / "build")
+    system = System({"probe": Component(fmu, {"x": 2.0})}, [], step=1e-3)
+    assert simulate(system, 2e-3, record=["probe.y"])["probe.y"].tolist() == [30.0] * 3  # 10 (2 + 1)
 
 
 def test_probe_runs_again_after_its_library_was_unloaded(probe_run):

@@ -159,3 +159,21 @@ def test_record_a_subset_every_kth_point_and_stream_it_to_disk(fmu_dir, tmp_path
 def test_recording_an_unknown_output_lists_the_outputs(fmu_dir):
     with pytest.raises(WiringError, match=r"cannot record plant\.x3.*plant\.x1"):
         simulate(rc_loop(fmu_dir), 0.1, record=["plant.x3"])
+
+
+def test_a_recorded_subset_reads_only_the_outputs_it_needs_and_equals_the_full_run(fmu_dir):
+    import cosim.master as master
+
+    full = simulate(rc_loop(fmu_dir), 1.0)
+    subset = simulate(rc_loop(fmu_dir), 1.0, record=["plant.x2", "ctrl.u"])
+    np.testing.assert_array_equal(subset["plant.x2"], full["plant.x2"])
+    np.testing.assert_array_equal(subset["ctrl.u"], full["ctrl.u"])
+    instances = {name: master.Instance(name, component.fmu)
+                 for name, component in rc_loop(fmu_dir).components.items()}
+    try:
+        steps, read = master._plan(rc_loop(fmu_dir), instances, "ordered", ["plant.x2"])
+    finally:
+        for instance in instances.values():
+            instance.close()
+    assert sorted(read) == ["ctrl.u", "plant.x1", "plant.x2", "ref.r"]  # the connected ones and x2
+    assert all(set(names) <= {"r", "x1", "x2", "u", "y"} for _, _, names, _ in steps)

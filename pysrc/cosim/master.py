@@ -126,6 +126,20 @@ class Instance:
         self.component = None
         self.initialized = False
 
+    def hot_call(self, name: str):
+        """The C function ``name`` (fmi2GetReal, fmi2SetReal or fmi2DoStep) for the stepping loop.
+
+        Called through ``ctypes.PyDLL`` on the library fmpy loaded: a ``CDLL`` call releases the
+        GIL and every Python FMU takes it straight back, a cost paid thousands of times per
+        simulated second for nothing in a master that runs in one thread. The get and set calls
+        take ctypes objects made once (no per-call argument conversion).
+        """
+        function = getattr(ctypes.PyDLL(self._fmu.dll._name, handle=self._fmu.dll._handle), name)
+        function.restype = ctypes.c_int
+        if name == "fmi2DoStep":
+            function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        return function
+
     def check(self, call: str, status: int) -> None:
         if status > 1:
             raise SimulationError(self.name, call, self.time, status, self.messages[-3:])
@@ -171,40 +185,70 @@ class Instance:
 
 
 class _Transfer:
-    """One fmi2GetReal or fmi2SetReal call on a block of variables, with preallocated buffers."""
+    """One fmi2GetReal or fmi2SetReal call on a block of variables, its arguments made once.
 
-    def __init__(self, instance: Instance, call: str, names: list[str]):
+    ``values`` is the master's buffer of every read output (by slot). A get writes straight into
+    its slots, which the plan makes consecutive; a set reads straight from them when its
+    sources' slots are consecutive, and otherwise from its own buffer, gathered before the call.
+    """
+
+    def __init__(self, instance: Instance, call: str, names: list[str], slots: list[int],
+                 values: ctypes.Array):
         self.instance, self.call, self.names = instance, call, names
-        self.vrs = (ctypes.c_uint * len(names))(*(instance.variables[n].valueReference for n in names))
-        self.buffer = (ctypes.c_double * len(names))()
-        self.array = np.frombuffer(self.buffer)
-        self.function = instance._raw["fmi2GetReal" if call == "get" else "fmi2SetReal"]
-        self.slots = np.zeros(len(names), dtype=int)
+        n = len(names)
+        vrs = (ctypes.c_uint * n)(*(instance.variables[name].valueReference for name in names))
+        consecutive = slots == list(range(slots[0], slots[0] + n))
+        if call == "get" and not consecutive:
+            raise AssertionError(f"the plan read {names} of {instance.name} into scattered slots")
+        if consecutive:
+            buffer = (ctypes.c_double * n).from_buffer(values, slots[0] * ctypes.sizeof(ctypes.c_double))
+            self.gather = None
+        else:
+            buffer = (ctypes.c_double * n)()
+            gathered, sources, everything = np.frombuffer(buffer), np.array(slots), np.frombuffer(values)
+
+            def gather():
+                gathered[:] = everything[sources]
+            self.gather = gather
+        self.function = instance.hot_call("fmi2GetReal" if call == "get" else "fmi2SetReal")
+        self.arguments = (ctypes.c_void_p(instance.component), vrs, ctypes.c_size_t(n), buffer)
 
 
-def _plan(system: System, instances: dict[str, Instance], algorithm: str):
-    """The per-instant sequence of get/set transfers, and the names of all outputs (by slot).
+def _plan(system: System, instances: dict[str, Instance], algorithm: str, record: list[str] | None):
+    """The per-instant sequence of get/set transfers, and the outputs read (by slot).
 
     ``ordered``: outputs in evaluation order, each preceded by the inputs it depends on now.
     ``jacobi``: every output read first, then every input set: a feedthrough path then sees the
     values of the previous communication point (a one-step delay), and loops are allowed.
+    Only outputs that feed an input or are recorded are read (every output when ``record`` is
+    None): reading an output has no effect on an FMU, and each read costs a call.
+    Returns (transfers as (call, component, names, slots), output names by slot).
     """
     sources = resolved_connections(system)
     if algorithm == "ordered":
         order = evaluation_order(system)
     else:
         order = [Port(c, u.variable.name) for c, inst in instances.items() for u in inst.description.outputs]
+    names = [str(output) for output in order]
+    if record is not None:
+        unknown = [name for name in record if name not in names]
+        if unknown:
+            raise WiringError(f"cannot record {', '.join(unknown)}: not an output; outputs: {', '.join(names)}")
+        wanted = set(sources.values()) | {output for output in order if str(output) in record}
+        order = [output for output in order if output in wanted]
     slot = {output: i for i, output in enumerate(order)}
     dependencies = {Port(c, u.variable.name): u.dependencies for c, inst in instances.items()
                     for u in inst.description.outputs}
-    steps: list[tuple[str, str, list[str]]] = []
+    steps: list[tuple[str, str, list[str], list[int]]] = []
     already_set: set[Port] = set()
 
-    def add(call: str, component: str, name: str) -> None:
-        if steps and steps[-1][0] == call and steps[-1][1] == component:
-            steps[-1][2].append(name)
+    def add(call: str, port: Port) -> None:
+        index = slot[port] if call == "get" else slot[sources[port]]
+        if steps and steps[-1][0] == call and steps[-1][1] == port.component:
+            steps[-1][2].append(port.variable)
+            steps[-1][3].append(index)
         else:
-            steps.append((call, component, [name]))
+            steps.append((call, port.component, [port.variable], [index]))
 
     for output in order:
         if algorithm == "ordered":
@@ -213,20 +257,13 @@ def _plan(system: System, instances: dict[str, Instance], algorithm: str):
                       else [p for p in sources if p.component == output.component])
             for port in inputs:
                 if port in sources and port not in already_set:
-                    add("set", port.component, port.variable)
+                    add("set", port)
                     already_set.add(port)
-        add("get", output.component, output.variable)
+        add("get", output)
     for port in sources:
         if port not in already_set:
-            add("set", port.component, port.variable)
-
-    transfers = []
-    for call, component, names in steps:
-        transfer = _Transfer(instances[component], call, names)
-        ports = [Port(component, n) for n in names]
-        transfer.slots[:] = [slot[p] if call == "get" else slot[sources[p]] for p in ports]
-        transfers.append(transfer)
-    return transfers, [str(output) for output in order]
+            add("set", port)
+    return steps, [str(output) for output in order]
 
 
 ALGORITHMS = ("ordered", "jacobi")
@@ -296,12 +333,12 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
             instances[name] = Instance(name, Path(component.fmu))
             instances[name].instantiate()
             instances[name].set_parameters(dict(component.parameters))
-        transfers, names = _plan(system, instances, algorithm)
-        columns = _recorded_columns(names, record)
+        steps, names = _plan(system, instances, algorithm, record)
+        columns = np.arange(len(names)) if record is None else np.array([names.index(n) for n in record], dtype=int)
         for instance in instances.values():
             instance.initialize(start_time, stop_time)
         rates = {name: component.rate for name, component in system.components.items()}
-        result = _run(system, instances, transfers, names, columns, n_steps, start_time,
+        result = _run(system, instances, steps, names, columns, n_steps, start_time,
                       timing or _timing_log is not None, output_interval, sink, rates, algorithm)
         if _timing_log is not None:
             _timing_log.append(result.timing)
@@ -309,15 +346,6 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
     finally:
         for instance in reversed(list(instances.values())):
             instance.close()
-
-
-def _recorded_columns(names: list[str], record: list[str] | None) -> np.ndarray:
-    if record is None:
-        return np.arange(len(names))
-    unknown = [name for name in record if name not in names]
-    if unknown:
-        raise WiringError(f"cannot record {', '.join(unknown)}: not an output; outputs: {', '.join(names)}")
-    return np.array([names.index(name) for name in record], dtype=int)
 
 
 def _timed(function, seconds: dict, key: str):
@@ -362,11 +390,15 @@ class _Recorder:
         return np.empty((0, len(self.names) - 1))
 
 
-def _run(system, instances, transfers, names, columns, n_steps, start_time, timing,
+def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
          output_interval, sink, rates, algorithm) -> Result:
     h = system.step
-    values = np.zeros(len(names))
+    buffer = (ctypes.c_double * max(len(names), 1))()
+    values = np.frombuffer(buffer)[: len(names)]
+    transfers = [_Transfer(instances[component], call, variables, slots, buffer)
+                 for call, component, variables, slots in steps]
     recorded_names = [names[i] for i in columns]
+    every_output = np.array_equal(columns, np.arange(len(names)))
     recorder = _Recorder(recorded_names if sink is None else ["time", *recorded_names],
                          n_steps // output_interval + 1, None if sink is None else Path(sink))
     seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
@@ -374,29 +406,26 @@ def _run(system, instances, transfers, names, columns, n_steps, start_time, timi
     def wrap(function, instance, kind):
         return _timed(function, seconds, f"{instance.name}.{kind}") if timing else function
 
-    stepping = [(inst, wrap(inst._raw["fmi2DoStep"], inst, "doStep"), inst.component,
+    stepping = [(inst, wrap(inst.hot_call("fmi2DoStep"), inst, "doStep"), ctypes.c_void_p(inst.component),
                  rates[inst.name]) for inst in instances.values()]
-    calls = [(t, wrap(t.function, t.instance, t.call), t.instance.component, t.vrs, len(t.names),
-              t.buffer, t.array, t.slots, t.call == "get", rates[t.instance.name]) for t in transfers]
+    calls = [(t, wrap(t.function, t.instance, t.call), t.arguments, t.gather, rates[t.instance.name])
+             for t in transfers]
     started = clock.perf_counter()
     try:
         for k in range(n_steps + 1):
             t = start_time + k * h
-            for transfer, function, component, vrs, n, buffer, array, slots, is_get, rate in calls:
+            for transfer, function, arguments, gather, rate in calls:
                 if k % rate:
                     continue
-                if is_get:
-                    status = function(component, vrs, n, buffer)
-                    values[slots] = array
-                else:
-                    array[:] = values[slots]
-                    status = function(component, vrs, n, buffer)
+                if gather is not None:
+                    gather()
+                status = function(*arguments)
                 if status:
                     transfer.instance.time = t
                     transfer.instance.check(
                         f"fmi2{transfer.call.capitalize()}Real({', '.join(transfer.names)})", status)
             if k % output_interval == 0:
-                recorder.add(t, values[columns])
+                recorder.add(t, values if every_output else values[columns])
             if k == n_steps:
                 break
             for instance, do_step, component, rate in stepping:
