@@ -4,8 +4,9 @@
 
 Prints, measured side by side in one run: wall time of the FMU co-simulation (best of N), of the
 same loop in plain numpy, their ratio, and the master's own share of the co-simulation's time
-(everything outside the FMUs' get/set/doStep calls, timed per call). Targets: the 20 s run in
-under 1 s of wall time; the master's own share under 25 %.
+(the master's stepping loop with every FMU call replaced by a no-op, against the real run: see
+``measure.master_share``). Both loops return x1 and u. Targets: the 20 s run in under
+1 s of wall time; the master's own share under 25 %.
 """
 from __future__ import annotations
 
@@ -16,29 +17,22 @@ import time
 from cosim.loops import two_mass_loop
 from cosim.master import simulate
 from cosim.numpy_loops import repetitive_loop
+from measure import best_of_alternating, master_share
 
 STOP_S = 20.0
-
-
-def best_of(repeat, function):
-    times = []
-    for _ in range(repeat):
-        started = time.perf_counter()
-        value = function()
-        times.append(time.perf_counter() - started)
-    return min(times), value
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    system = two_mass_loop("rc")
-    cosim_s, _ = best_of(args.repeat, lambda: simulate(system, STOP_S))
-    numpy_s, _ = best_of(args.repeat, lambda: repetitive_loop(int(STOP_S * 1000)))
-    timed = simulate(system, STOP_S, timing=True).timing
-    in_fmus = sum(timed["calls"].values())
-    share = 1.0 - in_fmus / timed["wall_s"]
+    system, record = two_mass_loop("rc"), ["plant.x1", "ctrl.u"]
+    cosim_s, result, numpy_s, _ = best_of_alternating(
+        args.repeat, lambda: simulate(system, STOP_S, record=record),
+        lambda: repetitive_loop(int(STOP_S * 1000)))
+    measured = master_share(lambda timing: simulate(system, STOP_S, record=record, timing=timing),
+                            args.repeat)
+    share, timed = measured["share"], measured["timed"]
     print(f"machine: {platform.machine()} {platform.processor() or ''}, Python {platform.python_version()}, "
           f"{time.strftime('%Y-%m-%d')}")
     rows = [
@@ -46,6 +40,7 @@ def main() -> None:
         ("same loop in plain numpy (s)", f"{numpy_s:.3f}", "", None),
         ("ratio co-simulation / numpy", f"{cosim_s / numpy_s:.2f}", "", None),
         ("master's own share of the time", f"{100 * share:.1f} %", "< 25 %", share < 0.25),
+        ("  the same with per-call timers", f"{100 * measured['timed_share']:.1f} %", "", None),
     ]
     for kind in ("get", "set", "doStep"):
         seconds = sum(v for k, v in timed["calls"].items() if k.endswith(kind))

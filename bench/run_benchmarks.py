@@ -8,12 +8,14 @@ Rows, each against its target:
      signals (the FMU loop records those; its time recording every output is in the note); the
      largest difference between the two is printed
   3. the master's own time (outside the FMUs' get/set/doStep calls) as a share of each loop's
-     wall time (under 25 %)
+     stepping time (under 25 %): the master run with every FMU call replaced by a no-op, over
+     the real run (``measure.master_share``; per-call timers, also printed, overstate it)
   4. a sweep of paper 000 (``cosim.sweep``) on 1 vs 2 local worker processes (1.8x on 2 cores)
   5. paper 002's SQP tuning (``ccc_tuning.tune``): wall time (under 10 s) and evaluations
   6. peak RSS of a long run of paper 000's loop vs a 100x shorter one, each in a fresh process
      (flat: at most 1.1x, when a fixed subset is recorded to disk)
-Times are the best of ``--repeat`` runs, except the sweeps and the tuning (one run each).
+Times are the best of ``--repeat`` runs (the FMU and numpy loops run in turn, so both see the same
+load), except the sweeps and the tuning (one run each).
 """
 from __future__ import annotations
 
@@ -30,7 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import expm
 
-from bench_rc import best_of
+from measure import best_of, best_of_alternating, master_share
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "models"))  # the shaped input's design, packed into ShapedReference
@@ -140,9 +142,9 @@ def paper_loops(repeat: int) -> list[tuple]:
     rows = []
     for label, (system, steps, numpy_run, names) in loops.items():
         # the FMU loop records what the numpy loop returns; every output costs a read per step
-        cosim_s, result = best_of(repeat, lambda: simulate(system, steps * STEP_S, record=names))
+        cosim_s, result, numpy_s, signals = best_of_alternating(
+            repeat, lambda: simulate(system, steps * STEP_S, record=names), numpy_run)
         every_s, _ = best_of(repeat, lambda: simulate(system, steps * STEP_S))
-        numpy_s, signals = best_of(repeat, numpy_run)
         difference = max(float(np.max(np.abs(result[name] - signal)))
                          for name, signal in zip(names, signals, strict=True))
         rows.append((f"FMU loop / numpy loop, {label}", cosim_s / numpy_s, "<= 5",
@@ -150,11 +152,14 @@ def paper_loops(repeat: int) -> list[tuple]:
                      f"FMU {cosim_s:.3f} s, numpy {numpy_s:.3f} s, both returning {', '.join(names)}; "
                      f"max |difference| {difference:.2g}; FMU loop recording every output "
                      f"{every_s:.3f} s ({every_s / numpy_s:.2f}x)"))
-        timed = simulate(system, steps * STEP_S, record=names, timing=True).timing
-        share = 1.0 - sum(timed["calls"].values()) / timed["wall_s"]
+        measured = master_share(lambda timing: simulate(system, steps * STEP_S, record=names,
+                                                        timing=timing), repeat)
+        share = measured["share"]
         rows.append((f"master's own share of the time, {label}", 100 * share, "< 25 %",
-                     share < 0.25, f"{timed['wall_s']:.3f} s with per-call timers, "
-                                   f"{sum(timed['calls'].values()):.3f} s inside FMU calls"))
+                     share < 0.25,
+                     f"stepping {measured['real_s']:.3f} s; the master alone, every FMU call a "
+                     f"no-op, {measured['master_alone_s']:.3f} s; with per-call timers instead "
+                     f"(their own cost billed to the master) {100 * measured['timed_share']:.0f} %"))
     return rows
 
 

@@ -66,7 +66,8 @@
     X(PyList_SetItem) X(PySequence_Size) X(PySequence_GetItem)               \
     X(PyArg_ParseTuple) X(PyBytes_FromStringAndSize)                         \
     X(PyBytes_AsStringAndSize) X(PyList_Size) X(PyList_GetItem)              \
-    X(PyNumber_Float) X(PyObject_CallFunctionObjArgs)
+    X(PyNumber_Float) X(PyObject_CallFunctionObjArgs) X(PyObject_GetAttr)    \
+    X(PyUnicode_InternFromString)
 
 #define DECLARE_API(name) __typeof__(&name) name;
 static struct {
@@ -79,6 +80,8 @@ static struct {
 
 /* Namespace of bridge.py, alive while this library load has instances. */
 static PyObject *bridge;
+/* Attribute names used on every step, made once with the bridge (not from a C string per call). */
+static PyObject *name_do_step, *name_log_queue;
 static size_t live_instances;
 static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
 
@@ -181,7 +184,7 @@ static void forward_log(const Instance *inst)
 {
     if (inst->slave == NULL) return;
     /* Most calls log nothing: look at the queue's length before calling into Python. */
-    PyObject *queue = py.PyObject_GetAttrString(inst->slave, "log_queue");
+    PyObject *queue = name_log_queue != NULL ? py.PyObject_GetAttr(inst->slave, name_log_queue) : NULL;
     Py_ssize_t queued = queue != NULL ? py.PySequence_Size(queue) : -1;
     xdecref(queue);
     if (queued == 0) return;
@@ -363,7 +366,17 @@ static int load_bridge(void)
     }
     py.Py_DecRef(result);
     if (bridge == NULL) {
+        PyObject *do_step = py.PyUnicode_InternFromString("do_step");
+        PyObject *log_queue = py.PyUnicode_InternFromString("log_queue");
+        if (do_step == NULL || log_queue == NULL) {
+            xdecref(do_step);
+            xdecref(log_queue);
+            py.Py_DecRef(namespace_);
+            return 0;
+        }
         bridge = namespace_;
+        name_do_step = do_step;
+        name_log_queue = log_queue;
     } else {
         py.Py_DecRef(namespace_); /* another thread loaded it while imports released the GIL */
     }
@@ -377,6 +390,9 @@ static void release_bridge_if_unused(void)
      * thread instantiate (and load a bridge of its own) meanwhile. */
     PyObject *namespace_ = bridge;
     bridge = NULL;
+    xdecref(name_do_step);
+    xdecref(name_log_queue);
+    name_do_step = name_log_queue = NULL;
     PyObject *flush = py.PyDict_GetItemString(namespace_, "flush_standard_streams");
     PyObject *flushed = flush != NULL ? py.PyObject_CallObject(flush, NULL) : NULL;
     if (flushed == NULL) py.PyErr_Clear();
@@ -995,8 +1011,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     Instance *inst = c;
     (void)noSetFMUStatePriorToCurrentPoint;
     ENTER(inst, "fmi2DoStep");
-    PyObject *result = call_slave(inst, "do_step",
-                                  py.Py_BuildValue("(dd)", currentCommunicationPoint, communicationStepSize));
+    PyObject *function = py.PyObject_GetAttr(inst->slave, name_do_step);
+    PyObject *args = function != NULL ? py.Py_BuildValue("(dd)", currentCommunicationPoint, communicationStepSize) : NULL;
+    PyObject *result = args != NULL ? py.PyObject_CallObject(function, args) : NULL;
+    xdecref(args);
+    xdecref(function);
     if (result == NULL) LEAVE(python_failure(inst, fmi2Error, "do_step"));
     int completed = py.PyObject_IsTrue(result);
     py.Py_DecRef(result);

@@ -21,6 +21,7 @@ commanded point (rad, [0, 2 pi)); R, xc0, yc0: radius and centre of the circle o
 """
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -51,20 +52,23 @@ class Polyline:
     path_type = LINE
 
     def __init__(self, vertices):
-        self.vertices = np.asarray(vertices, dtype=float)
-        steps = np.diff(self.vertices, axis=0)
+        vertices = np.asarray(vertices, dtype=float)
+        steps = np.diff(vertices, axis=0)
         lengths = np.hypot(steps[:, 0], steps[:, 1])
-        self.directions = steps / lengths[:, None]
-        self.angles = np.mod(np.arctan2(steps[:, 1], steps[:, 0]), 2.0 * np.pi)
-        self.starts = np.concatenate([[0.0], np.cumsum(lengths)])
-        self.length = float(self.starts[-1])
+        starts = np.concatenate([[0.0], np.cumsum(lengths)])
+        self.length = float(starts[-1])
+        # plain lists: ``at`` runs once per step, where numpy's per-call overhead would dominate
+        self._vertices = vertices[:-1].tolist()
+        self._directions = (steps / lengths[:, None]).tolist()
+        self._angles = np.mod(np.arctan2(steps[:, 1], steps[:, 0]), 2.0 * np.pi).tolist()
+        self._starts = starts[:-1].tolist()
 
     def at(self, s):
         """(x, y, theta) at arc length s (mm), clamped to the path; theta in rad."""
         s = min(max(s, 0.0), self.length)
-        i = min(int(np.searchsorted(self.starts, s, side="right")) - 1, len(self.angles) - 1)
-        x, y = self.vertices[i] + (s - self.starts[i]) * self.directions[i]
-        return float(x), float(y), float(self.angles[i])
+        i = bisect.bisect_right(self._starts, s) - 1  # the segment s lies on; the last one at the end
+        (x, y), (dx, dy), along = self._vertices[i], self._directions[i], s - self._starts[i]
+        return x + along * dx, y + along * dy, self._angles[i]
 
 
 class Circle:

@@ -9,6 +9,7 @@ stock XML lacks.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import pickle
 from dataclasses import dataclass
@@ -108,6 +109,8 @@ class ServoSlave(Fmi2Slave):
             fmi_type = _TYPES[type(var.start)]
             is_output = var.kind.endswith("output")
             getter = getattr(self, f"_get_{var.name}", None) if is_output else None
+            # a C-level getter: pythonfmu's default is a Python lambda called on every read
+            getter = getter or functools.partial(getattr, self, var.name)
             self.register_variable(fmi_type(var.name, causality=causality, variability=variability,
                                             description=var.description, getter=getter,
                                             setter=self._setter(var)))
@@ -120,12 +123,15 @@ class ServoSlave(Fmi2Slave):
         # decided once here, not on each of the thousands of sets per simulated second
         fixed, rederives = var.kind == "parameter", var.kind in ("parameter", "tunable")
         check, name = var.check, var.name
+        low = -math.inf if var.minimum is None else var.minimum
+        high = math.inf if var.maximum is None else var.maximum
 
         def set_value(value):
             if fixed and self._initialised:
                 raise ValueError(f"{name} is a fixed parameter and cannot change after "
                                  "initialisation; set it before exitInitializationMode")
-            check(value)
+            if not (type(value) is float and low < value < high):  # strictly inside: allowed
+                check(value)
             setattr(self, name, value)
             if rederives and self._initialising:
                 self.prepare()

@@ -38,22 +38,22 @@ class ProfileLookahead:
 
     def __init__(self, profile):
         self._profile = profile
-        self._times = np.empty(0)
+        self._times: list[float] = []
         self._values: list[list[float]] = []
         self._step = 0.0
 
     def at(self, time: float, step: float) -> list[float]:
         """[F_ref (N), v_ref (m/s), r (m)] at time (s); step (s): the spacing of the next times."""
-        # Callers such as fmpy pass steps that differ in the last bits (t_next - t): compare loosely.
-        if self._times.size and abs(step - self._step) <= 1e-9 * step:
-            index = int(round((time - self._times[0]) / step))
-            if 0 <= index < self._times.size and abs(self._times[index] - time) <= 1e-9 * step:
+        if self._times and abs(step - self._step) <= 1e-9 * step:
+            index = round((time - self._times[0]) / step)
+            if 0 <= index < len(self._times) and abs(self._times[index] - time) <= 1e-9 * step:
                 return self._values[index]
         self._step = step
-        self._times = time + step * np.arange(_BLOCK)
+        times = time + step * np.arange(_BLOCK)
         profile = self._profile
-        self._values = np.column_stack([profile.force(self._times), profile.velocity(self._times),
-                                        profile.position(self._times)]).tolist()
+        self._values = np.column_stack([profile.force(times), profile.velocity(times),
+                                        profile.position(times)]).tolist()
+        self._times = times.tolist()
         return self._values[0]
 
 

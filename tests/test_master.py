@@ -177,3 +177,21 @@ def test_a_recorded_subset_reads_only_the_outputs_it_needs_and_equals_the_full_r
             instance.close()
     assert sorted(read) == ["ctrl.u", "plant.x1", "plant.x2", "ref.r"]  # the connected ones and x2
     assert all(set(names) <= {"r", "x1", "x2", "u", "y"} for _, _, names, _ in steps)
+
+
+def test_two_components_at_different_rates_are_each_sampled_on_their_own_grid(fmu_dir):
+    system = reference_to_lq(fmu_dir, rate=4)
+    system = System({"ref": Component(fmu_dir / "PeriodicReference.fmu", rate=3),
+                     "ctrl": system.components["ctrl"]}, system.connections)
+    result = simulate(system, 0.1)
+    r_held = np.repeat(result["ref.r"][::3], 3)[:101]
+    np.testing.assert_array_equal(result["ref.r"], r_held)
+    expected_u = np.repeat(2.0 * r_held[::4], 4)[:101]  # ctrl samples the held r every 4th step
+    np.testing.assert_allclose(result["ctrl.u"], expected_u, atol=1e-15)
+
+
+def test_rates_without_a_small_common_multiple_are_refused(fmu_dir):
+    system = System({"ref": Component(fmu_dir / "PeriodicReference.fmu", rate=997),
+                     "ctrl": Component(fmu_dir / "LQController.fmu", rate=1009)}, [("ref.r", "ctrl.r")])
+    with pytest.raises(WiringError, match=r"least common multiple is at most 10000"):
+        simulate(system, 0.1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import itertools
+import math
 import shutil
 import tempfile
 import time as clock
@@ -267,6 +268,7 @@ def _plan(system: System, instances: dict[str, Instance], algorithm: str, record
 
 
 ALGORITHMS = ("ordered", "jacobi")
+MAX_RATE_PERIOD = 10_000  # steps; the master keeps one list of calls per phase of the rates' period
 
 _timing_log: list[dict] | None = None  # when a list, every simulate() is timed and logged here
 
@@ -308,7 +310,8 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
         sample) or ``jacobi`` (all outputs read, then all inputs set: a one-step delay on
         feedthrough connections).
     timing: also measure the seconds spent inside each instance's get, set and doStep calls
-        (``result.timing["calls"]``); the timer's own cost then counts as the master's.
+        (``result.timing["calls"]``, and how many calls in ``result.timing["counts"]``); the
+        timer's own cost then counts as the master's.
     A component whose ``rate`` is r > 1 is sampled every r-th point: its inputs set, its
     outputs read and its doStep taken (over r steps) only then; its outputs hold in between.
 
@@ -326,6 +329,10 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
     for name, component in system.components.items():
         if not (isinstance(component.rate, int) and component.rate >= 1):
             raise WiringError(f"{name}: rate = {component.rate!r} must be an integer >= 1 (steps)")
+    rates = {name: component.rate for name, component in system.components.items()}
+    if math.lcm(*rates.values()) > MAX_RATE_PERIOD:
+        raise WiringError(f"rates {rates} repeat only every {math.lcm(*rates.values())} steps; choose "
+                          f"rates whose least common multiple is at most {MAX_RATE_PERIOD} steps")
     n_steps = int(round((stop_time - start_time) / system.step))
     instances: dict[str, Instance] = {}
     try:
@@ -337,7 +344,6 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
         columns = np.arange(len(names)) if record is None else np.array([names.index(n) for n in record], dtype=int)
         for instance in instances.values():
             instance.initialize(start_time, stop_time)
-        rates = {name: component.rate for name, component in system.components.items()}
         result = _run(system, instances, steps, names, columns, n_steps, start_time,
                       timing or _timing_log is not None, output_interval, sink, rates, algorithm)
         if _timing_log is not None:
@@ -348,11 +354,12 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
             instance.close()
 
 
-def _timed(function, seconds: dict, key: str):
+def _timed(function, seconds: dict, counts: dict, key: str):
     def call(*args):
         started = clock.perf_counter()
         status = function(*args)
         seconds[key] += clock.perf_counter() - started
+        counts[key] += 1
         return status
     return call
 
@@ -402,21 +409,27 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     recorder = _Recorder(recorded_names if sink is None else ["time", *recorded_names],
                          n_steps // output_interval + 1, None if sink is None else Path(sink))
     seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
+    counts = dict.fromkeys(seconds, 0)
 
     def wrap(function, instance, kind):
-        return _timed(function, seconds, f"{instance.name}.{kind}") if timing else function
+        return _timed(function, seconds, counts, f"{instance.name}.{kind}") if timing else function
 
-    stepping = [(inst, wrap(inst.hot_call("fmi2DoStep"), inst, "doStep"), ctypes.c_void_p(inst.component),
-                 rates[inst.name]) for inst in instances.values()]
-    calls = [(t, wrap(t.function, t.instance, t.call), t.arguments, t.gather, rates[t.instance.name])
-             for t in transfers]
+    do_steps = {name: wrap(inst.hot_call("fmi2DoStep"), inst, "doStep") for name, inst in instances.items()}
+    calls = [wrap(t.function, t.instance, t.call) for t in transfers]
+    # what runs at step k depends on k only through k mod the rates' least common multiple:
+    # one list per phase, so the loop asks no component whether it is due
+    period = math.lcm(*rates.values())
+    exchanges = [[(call, t.arguments, t.gather, t) for call, t in zip(calls, transfers)
+                  if phase % rates[t.instance.name] == 0] for phase in range(period)]
+    advances = [[(do_steps[name], ctypes.c_void_p(inst.component), rates[name] * h, inst)
+                 for name, inst in instances.items() if phase % rates[name] == 0]
+                for phase in range(period)]
     started = clock.perf_counter()
     try:
         for k in range(n_steps + 1):
             t = start_time + k * h
-            for transfer, function, arguments, gather, rate in calls:
-                if k % rate:
-                    continue
+            phase = k % period
+            for function, arguments, gather, transfer in exchanges[phase]:
                 if gather is not None:
                     gather()
                 status = function(*arguments)
@@ -428,10 +441,8 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
                 recorder.add(t, values if every_output else values[columns])
             if k == n_steps:
                 break
-            for instance, do_step, component, rate in stepping:
-                if k % rate:
-                    continue
-                status = do_step(component, t, rate * h, fmi2True)
+            for do_step, component, step, instance in advances[phase]:
+                status = do_step(component, t, step, fmi2True)
                 if status:
                     instance.time = t
                     instance.check("fmi2DoStep", status)
@@ -440,5 +451,6 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     wall = clock.perf_counter() - started
     # streamed rows carry their own time column; keeping a time array would grow with the run
     time = start_time + h * np.arange(0, n_steps + 1, output_interval) if sink is None else np.empty(0)
-    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, **({"calls": seconds} if timing else {})}
+    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm,
+            **({"calls": seconds, "counts": counts} if timing else {})}
     return Result(time, recorded_names, rows, timing=info, path=None if sink is None else Path(sink))
