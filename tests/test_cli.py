@@ -40,7 +40,24 @@ def test_swapping_the_controller_from_the_command_line(fmu_dir, tmp_path):
 @pytest.mark.parametrize("args, message", [
     (("run", "nosuch"), "unknown experiment 'nosuch'"),
     (("run", "rc", "--controller", "pi"), "unknown controller 'pi'"),
+    (("export-ssp", "ccc-square", "x.ssp"), "unknown loop 'ccc-square'; choose one of: rc, pd, lq, pid"),
+    (("export-ssp", "rc", "x.zip"), "the archive x.zip must end in .ssp"),
 ])
 def test_bad_command_line_names_the_choices(fmu_dir, tmp_path, args, message):
     run = cosim(*args, cwd=tmp_path, env_dir=fmu_dir)
     assert run.returncode == 2 and message in run.stderr
+
+
+def test_every_listed_loop_exports_an_archive_that_runs_as_the_loop_itself(fmu_dir, tmp_path):
+    from cosim.cli import loop_systems
+    from cosim.master import simulate
+    from cosim.ssp import load_ssp
+
+    listed = cosim("list", cwd=tmp_path, env_dir=fmu_dir).stdout
+    assert f"loops for export-ssp: {', '.join(loop_systems())}" in listed
+    for name in ("lq", "pid", "ccc-circle"):
+        run = cosim("export-ssp", name, str(tmp_path / f"{name}.ssp"), cwd=tmp_path, env_dir=fmu_dir)
+        assert run.returncode == 0, run.stderr
+        loaded = simulate(load_ssp(tmp_path / f"{name}.ssp", cache_dir=tmp_path / "cache"), 0.2)
+        original = simulate(loop_systems()[name](), 0.2)
+        assert loaded.names == original.names and (loaded.values == original.values).all()

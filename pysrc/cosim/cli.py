@@ -4,11 +4,13 @@
     cosim run all [--out DIR]                      every experiment, each in DIR/<name>/
     cosim list                                     the experiments and controllers
     cosim sweep rc --samples 200 [--scheduler ADDR] Monte Carlo over the paper's uncertainty (dask)
+    cosim export-ssp ccc-circle loop.ssp           a paper's loop as an SSP archive for other tools
 """
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 from . import master, report, sweep
@@ -21,6 +23,41 @@ def _experiments():
     from .experiments import ccc, pid, rc
 
     return {"rc": rc, "pid": pid, "ccc": ccc}
+
+
+def loop_systems() -> dict:
+    """The papers' loops as the experiments run them, by name, each a function -> System."""
+    from .design import pid
+    from .design.ccc import GAIN_SETS
+    from .loops import two_mass_loop
+    from .loops_contour import PATHS, ccc_loop, uncoupled_loop
+    from .loops_pid import pid_gains, shaped_pid_loop
+
+    systems = {controller: (lambda c=controller: two_mass_loop(c)) for controller in TWO_MASS_CONTROLLERS}
+    systems["pid"] = lambda: shaped_pid_loop(pid_gains(pid.benchmark_design()), pid.BENCHMARK)
+    for path in PATHS:
+        systems[f"ccc-{path}"] = lambda p=path: ccc_loop(asdict(GAIN_SETS["paper_optimal"]), path=p)
+        systems[f"uncoupled-{path}"] = lambda p=path: uncoupled_loop(asdict(GAIN_SETS["uncoupled"]), path=p)
+    return systems
+
+
+def export_loop(name: str, path: Path) -> int:
+    """Write the loop ``name`` of ``loop_systems`` to the SSP archive ``path``; the exit status."""
+    from .ssp import export_ssp
+
+    systems = loop_systems()
+    if name not in systems:
+        print(f"cosim: unknown loop {name!r}; choose one of: {', '.join(systems)}", file=sys.stderr)
+        return 2
+    if path.suffix != ".ssp":
+        print(f"cosim: the archive {path} must end in .ssp", file=sys.stderr)
+        return 2
+    if not any(fmu_dir().glob("*.fmu")):
+        print(f"cosim: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
+        return 2
+    path.parent.mkdir(parents=True, exist_ok=True)
+    print(f"wrote {export_ssp(systems[name](), path, name=name.replace('-', '_'))}")
+    return 0
 
 
 def run_experiment(name: str, out_dir: Path, controller: str | None = None) -> list[report.Row]:
@@ -43,16 +80,22 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--controller", help="swap the loop's controller FMU (rc: rc, pd, lq)")
     run.add_argument("--timing", action="store_true",
                      help="print the time spent in each FMU instance's get, set and doStep calls")
-    commands.add_parser("list", help="list the experiments and controllers")
+    commands.add_parser("list", help="list the experiments, controllers and loops")
     sweep.add_sweep_command(commands)
+    export = commands.add_parser("export-ssp", help="write a paper's loop as an SSP 1.0 archive")
+    export.add_argument("loop", help="a loop name (see `cosim list`)")
+    export.add_argument("archive", type=Path, help="the .ssp file to write")
     args = parser.parse_args(argv)
     if args.command == "sweep":
         return sweep.run_sweep_command(args)
+    if args.command == "export-ssp":
+        return export_loop(args.loop, args.archive)
 
     experiments = _experiments()
     if args.command == "list":
         print("experiments:", ", ".join(experiments))
         print("controllers of the rc loop:", ", ".join(TWO_MASS_CONTROLLERS))
+        print("loops for export-ssp:", ", ".join(loop_systems()))
         return 0
     if args.experiment != "all" and args.experiment not in experiments:
         parser.error(f"unknown experiment {args.experiment!r}; choose one of: "
