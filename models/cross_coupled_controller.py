@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 
 from fmu_glue import ServoSlave, Var, experiment
-from pid_law import PIDLaw, check_step
+from pid_law import SAMPLE_TIME, PIDLaw, check_step
 
 LINE, CIRCLE = 0, 1  # path_type codes sent by ContourReference
 
@@ -130,9 +130,7 @@ class CrossCoupledController(ServoSlave):
         Var("Kic", "parameter", 0.00051, "V/(mm.s)", "Cross-coupling integral gain (Table 3, optimal)"),
         Var("Kdc", "parameter", 0.5106, "V.s/mm", "Cross-coupling derivative gain (Table 3, optimal)"),
         Var("tau_dc", "parameter", 0.01, "s", "Cross-coupling derivative filter time constant", 0.0),
-        Var("sample_time", "parameter", 0.001, "s",
-            "Step the law is discretised at; must equal the communication step",
-            0.0, exclusive_minimum=True),
+        SAMPLE_TIME,
     )
 
     def prepare(self):

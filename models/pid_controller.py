@@ -28,7 +28,7 @@ as uff) with the same FMU; only the declared unit labels then differ.
 from __future__ import annotations
 
 from fmu_glue import ServoSlave, Var, experiment
-from pid_law import PIDLaw, check_step
+from pid_law import SAMPLE_TIME, PIDLaw, check_step
 
 
 class PIDController(ServoSlave):
@@ -47,9 +47,7 @@ class PIDController(ServoSlave):
         Var("Ki", "parameter", 0.1, "V/(mm.s)", "Integral gain (paper 002 Table 3, x axis)"),
         Var("Kd", "parameter", 0.1, "V.s/mm", "Derivative gain (paper 002 Table 3, x axis)"),
         Var("tau", "parameter", 0.01, "s", "Derivative filter time constant (0: unfiltered)", 0.0),
-        Var("sample_time", "parameter", 0.001, "s",
-            "Step the law is discretised at; must equal the communication step",
-            0.0, exclusive_minimum=True),
+        SAMPLE_TIME,
     )
 
     def prepare(self):

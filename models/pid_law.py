@@ -1,9 +1,16 @@
-"""The backward-Euler PID law shared by PIDController and CrossCoupledController.
+"""The backward-Euler PID law shared by PIDController and CrossCoupledController, with the
+sample-time parameter both declare.
 
 Packed, identical, into both FMUs (a shared helper module, like fmu_glue); pid_controller.py says
 why backward Euler.
 """
 from __future__ import annotations
+
+from fmu_glue import Var
+
+SAMPLE_TIME = Var("sample_time", "parameter", 0.001, "s",
+                  "Step the law is discretised at; must equal the communication step",
+                  0.0, exclusive_minimum=True)
 
 
 class PIDLaw:

@@ -304,8 +304,3 @@ def test_design_rows(tuning):
     by_name = {row.metric: row for row in rows}
     assert by_name["ccc.linear45.max_contour_error.uncoupled.model"].paper == 0.0138
     assert by_name["ccc.kharitonov.ours"].ours == "stable"
-
-
-def test_step_response_figure(tmp_path):
-    path = ccc.plot_step_responses(tmp_path / "ccc_steps.png")
-    assert path.exists() and path.stat().st_size > 10_000

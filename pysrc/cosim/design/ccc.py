@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
-from typing import Optional
 
 import control as ct
 import numpy as np
@@ -537,38 +535,3 @@ def kharitonov_analysis(gains: CCCGains, plant: XYPlant = PLANT,
     and the verdict (see ``kharitonov.kharitonov_test``)."""
     lower, upper = alpha_bounds(gains, plant, uncertainty, theta_range_deg)
     return kharitonov_test(np.append(lower, 1.0), np.append(upper, 1.0))
-
-
-# --- figure -------------------------------------------------------------------------------
-
-def plot_step_responses(path: Path, gain_sets: Optional[dict[str, CCCGains]] = None,
-                        plant: XYPlant = PLANT) -> Path:
-    """Write a PNG of the model's unit step responses: x_p at 85 deg and y_p at 5 deg (the
-    angles of the overshoot constraints g5, g6), one line per gain set. Returns ``path``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    gain_sets = GAIN_SETS if gain_sets is None else gain_sets
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    for name, gains in gain_sets.items():
-        t, x85, _ = step_responses(gains, OVERSHOOT_ANGLE_X_DEG, plant)
-        _, _, y5 = step_responses(gains, OVERSHOOT_ANGLE_Y_DEG, plant)
-        axes[0].plot(t * 1e3, x85, label=name)
-        axes[1].plot(t * 1e3, y5, label=name)
-    for ax, title in zip(axes, ("x_p, unit step on x_c, theta = 85 deg",
-                                "y_p, unit step on y_c, theta = 5 deg")):
-        ax.axhline(1.0, color="k", lw=0.5)
-        ax.axhline(0.98, color="k", lw=0.5, ls=":")
-        ax.set_xlim(0, 80)
-        ax.set_xlabel("t (ms)")
-        ax.set_title(title, fontsize=10)
-        ax.grid(True, alpha=0.3)
-    axes[0].set_ylabel("position (mm)")
-    axes[1].legend()
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
