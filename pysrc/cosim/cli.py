@@ -25,6 +25,14 @@ def _experiments():
     return {"rc": rc, "pid": pid, "ccc": ccc}
 
 
+def _fmus_missing() -> bool:
+    """True (and says so on stderr) when the FMU folder holds no FMU yet."""
+    if any(fmu_dir().glob("*.fmu")):
+        return False
+    print(f"cosim: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
+    return True
+
+
 def loop_systems() -> dict:
     """The papers' loops as the experiments run them, by name, each a function -> System."""
     from .design import pid
@@ -52,8 +60,7 @@ def export_loop(name: str, path: Path) -> int:
     if path.suffix != ".ssp":
         print(f"cosim: the archive {path} must end in .ssp", file=sys.stderr)
         return 2
-    if not any(fmu_dir().glob("*.fmu")):
-        print(f"cosim: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
+    if _fmus_missing():
         return 2
     path.parent.mkdir(parents=True, exist_ok=True)
     print(f"wrote {export_ssp(systems[name](), path, name=name.replace('-', '_'))}")
@@ -105,8 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.controller is not None and args.controller not in TWO_MASS_CONTROLLERS:
         parser.error(f"unknown controller {args.controller!r}; choose one of: "
                      f"{', '.join(TWO_MASS_CONTROLLERS)}")
-    if not any(fmu_dir().glob("*.fmu")):
-        print(f"cosim: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
+    if _fmus_missing():
         return 2
     names = list(experiments) if args.experiment == "all" else [args.experiment]
     timings = master.log_timing() if args.timing else None

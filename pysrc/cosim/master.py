@@ -310,8 +310,7 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
         sample) or ``jacobi`` (all outputs read, then all inputs set: a one-step delay on
         feedthrough connections).
     timing: also measure the seconds spent inside each instance's get, set and doStep calls
-        (``result.timing["calls"]``, and how many calls in ``result.timing["counts"]``); the
-        timer's own cost then counts as the master's.
+        (``result.timing["calls"]``); the timer's own cost then counts as the master's.
     A component whose ``rate`` is r > 1 is sampled every r-th point: its inputs set, its
     outputs read and its doStep taken (over r steps) only then; its outputs hold in between.
 
@@ -330,8 +329,9 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
         if not (isinstance(component.rate, int) and component.rate >= 1):
             raise WiringError(f"{name}: rate = {component.rate!r} must be an integer >= 1 (steps)")
     rates = {name: component.rate for name, component in system.components.items()}
-    if math.lcm(*rates.values()) > MAX_RATE_PERIOD:
-        raise WiringError(f"rates {rates} repeat only every {math.lcm(*rates.values())} steps; choose "
+    period = math.lcm(*rates.values())
+    if period > MAX_RATE_PERIOD:
+        raise WiringError(f"rates {rates} repeat only every {period} steps; choose "
                           f"rates whose least common multiple is at most {MAX_RATE_PERIOD} steps")
     n_steps = int(round((stop_time - start_time) / system.step))
     instances: dict[str, Instance] = {}
@@ -354,12 +354,11 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
             instance.close()
 
 
-def _timed(function, seconds: dict, counts: dict, key: str):
+def _timed(function, seconds: dict, key: str):
     def call(*args):
         started = clock.perf_counter()
         status = function(*args)
         seconds[key] += clock.perf_counter() - started
-        counts[key] += 1
         return status
     return call
 
@@ -409,10 +408,9 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     recorder = _Recorder(recorded_names if sink is None else ["time", *recorded_names],
                          n_steps // output_interval + 1, None if sink is None else Path(sink))
     seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
-    counts = dict.fromkeys(seconds, 0)
 
     def wrap(function, instance, kind):
-        return _timed(function, seconds, counts, f"{instance.name}.{kind}") if timing else function
+        return _timed(function, seconds, f"{instance.name}.{kind}") if timing else function
 
     do_steps = {name: wrap(inst.hot_call("fmi2DoStep"), inst, "doStep") for name, inst in instances.items()}
     calls = [wrap(t.function, t.instance, t.call) for t in transfers]
@@ -451,6 +449,5 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     wall = clock.perf_counter() - started
     # streamed rows carry their own time column; keeping a time array would grow with the run
     time = start_time + h * np.arange(0, n_steps + 1, output_interval) if sink is None else np.empty(0)
-    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm,
-            **({"calls": seconds, "counts": counts} if timing else {})}
+    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, **({"calls": seconds} if timing else {})}
     return Result(time, recorded_names, rows, timing=info, path=None if sink is None else Path(sink))
