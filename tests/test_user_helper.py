@@ -11,18 +11,23 @@ from cosim.loops_contour import ccc_loop, contour_error, path_duration, uncouple
 from cosim.ssp import export_ssp
 from cosim.testing import assert_below, max_contour_error, peak, replace_fmu, rms, run
 
-CIRCLE_S = path_duration("polygon")   # one lap of the 1024-gon, R = 50 mm at 3 m/min
-TRANSIENT_S = 0.1                     # the start from rest, as the paper-002 experiment skips it
+TRANSIENT_S = 0.1  # s: the start from rest, as the paper-002 experiment skips it
 
 
-def test_the_ccc_fmu_keeps_the_circle_contour_error_under_10_um(fmu_dir):
-    result = run(ccc_loop({}, path="polygon"), stop_time=CIRCLE_S)
+@pytest.fixture
+def circle_s(fmu_dir):
+    """One lap of the 1024-gon, R = 50 mm at 3 m/min (s); read from the FMU, so after the build."""
+    return path_duration("polygon")
+
+
+def test_the_ccc_fmu_keeps_the_circle_contour_error_under_10_um(circle_s):
+    result = run(ccc_loop({}, path="polygon"), stop_time=circle_s)
     assert_below(max_contour_error(result, after=TRANSIENT_S), 0.010, "circle contour error", "mm")
 
 
-def test_the_ccc_fmu_beats_two_independent_pids_on_the_circle(fmu_dir):
-    ccc = run(ccc_loop({}, path="polygon"), stop_time=CIRCLE_S)
-    pids = run(uncoupled_loop(asdict(GAIN_SETS["uncoupled"]), path="polygon"), stop_time=CIRCLE_S)
+def test_the_ccc_fmu_beats_two_independent_pids_on_the_circle(circle_s):
+    ccc = run(ccc_loop({}, path="polygon"), stop_time=circle_s)
+    pids = run(uncoupled_loop(asdict(GAIN_SETS["uncoupled"]), path="polygon"), stop_time=circle_s)
     assert_below(max_contour_error(ccc, after=TRANSIENT_S),
                  max_contour_error(pids, after=TRANSIENT_S), "CCC circle error (limit: the PIDs')", "mm")
 
