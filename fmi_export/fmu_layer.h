@@ -1,0 +1,102 @@
+/*
+ * servo-fmu's FMI layer: what the layer (fmi2_layer.c) and a model back end agree on.
+ *
+ * One layer serves every FMU of the package, whichever flavour runs its model:
+ *   - the Python back end (python_model.c) runs a pythonfmu model in the host's interpreter;
+ *   - a native back end is a model's C twin (models/<model>.c), no Python at run time.
+ *
+ * The layer owns everything a host hands an FMU: the FMI state machine, the GUID, fmuType and
+ * resource location checks, value references, types, causality and variability rules, ranges,
+ * step sizes and communication points, finite outputs after a step, and the saved-state format
+ * (a header naming the FMU, then the back end's payload). A back end is called only with calls
+ * the standard allows in the current state and with value references of the right type, so it
+ * carries none of those checks itself.
+ *
+ * The variable table comes from the FMU's modelDescription.xml, written at build time into
+ * model_info.h (fmi_export.variable_table_header): both flavours of a model are built from the same
+ * modelDescription, so they share value references, ranges and units by construction.
+ */
+#ifndef SERVO_FMU_LAYER_H
+#define SERVO_FMU_LAYER_H
+
+#include <stddef.h>
+
+typedef enum { VAR_REAL, VAR_INTEGER, VAR_BOOLEAN, VAR_STRING } VariableType;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL,
+               CAUSALITY_CALCULATED_PARAMETER, CAUSALITY_INDEPENDENT } VariableCausality;
+typedef enum { VARIABILITY_CONSTANT, VARIABILITY_FIXED, VARIABILITY_TUNABLE, VARIABILITY_DISCRETE,
+               VARIABILITY_CONTINUOUS } VariableVariability;
+
+typedef struct {
+    unsigned int vr;
+    const char *name;
+    VariableType type;
+    VariableCausality causality;
+    VariableVariability variability;
+    int has_min, exclusive_min; /* exclusive bounds: from the variable's servo-fmu annotation */
+    double min;
+    int has_max, exclusive_max;
+    double max;
+    const char *unit;           /* "" when none */
+} Variable;
+
+/* model_info.h defines MODEL_IDENTIFIER, MODEL_GUID, MODEL_VARIABLES[], MODEL_N_VARIABLES. */
+
+/* The instance of the layer a back end reports to. */
+typedef struct Instance Instance;
+
+/* Log through the host's logger: status is an fmi2Status (0 OK, 1 warning, 2 discard, 3 error,
+ * 4 fatal); OK messages reach the host only when debug logging is on. printf-style. */
+void layer_log(const Instance *instance, int status, const char *format, ...)
+    __attribute__((format(printf, 3, 4)));
+
+/* A growing byte buffer a back end writes its saved state into. */
+typedef struct {
+    unsigned char *data;
+    size_t size, capacity;
+} StateBuffer;
+
+/* Appends size bytes; returns 0 (and the buffer is unchanged) when memory runs out. */
+int state_append(StateBuffer *buffer, const void *bytes, size_t size);
+
+/*
+ * The back end. Every function returns 1 on success and 0 on failure, having logged why with
+ * layer_log (status 3, fmi2Error; the layer adds the function's name). ``model`` is the pointer
+ * model_instantiate returned.
+ *
+ *   model_instantiate    make a model with every variable at its start value. resources: the
+ *                        local path of the unpacked resources folder ("" when the host gave none
+ *                        and MODEL_NEEDS_RESOURCES is 0).
+ *   model_free           release it; never fails.
+ *   model_enter_initialization / model_exit_initialization
+ *                        the FMI calls of those names: derive what the parameters imply (matrices,
+ *                        delay lines); outputs must be readable from entering initialisation on.
+ *   model_get_* / model_set_*
+ *                        nvr values by value reference (all of that type, checked by the layer;
+ *                        set values are inside their declared range). Setting a parameter in
+ *                        initialisation mode re-derives what depends on it.
+ *   model_do_step        advance from time to time + h (h > 0, finite; time is the model's own).
+ *   model_save_state     append the model's whole state (every number that a restored model needs
+ *                        to continue exactly as this one would) to buffer.
+ *   model_load_state     restore a state model_save_state of this same model wrote; refuse (log,
+ *                        return 0, leave the model as it was) a payload of the wrong size or with
+ *                        values no model of these parameters can have.
+ */
+int model_instantiate(Instance *instance, const char *resources, void **model);
+void model_free(void *model);
+int model_enter_initialization(void *model);
+int model_exit_initialization(void *model);
+int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[]);
+int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[]);
+int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[]);
+int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[]);
+int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[]);
+int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[]);
+/* Strings returned stay valid until the next call on the model. */
+int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[]);
+int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[]);
+int model_do_step(void *model, double time, double h);
+int model_save_state(void *model, StateBuffer *buffer);
+int model_load_state(void *model, const unsigned char *data, size_t size);
+
+#endif
