@@ -214,3 +214,8 @@ class ServoSlave(Fmi2Slave):
             type_node.set("min", repr(type(var.start)(var.minimum)))
         if var.maximum is not None and not isinstance(var.start, bool):
             type_node.set("max", repr(type(var.start)(var.maximum)))
+        if var.exclusive_minimum or var.exclusive_maximum:
+            # FMI's min and max are inclusive; the FMU's C layer reads the exclusive ones here
+            tool = SubElement(SubElement(element, "Annotations"), "Tool", name="servo-fmu")
+            SubElement(tool, "Bounds", **{f"exclusive{side}": "true" for side, on in
+                                          (("Min", var.exclusive_minimum), ("Max", var.exclusive_maximum)) if on})
