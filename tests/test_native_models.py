@@ -18,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import importlib
 import math
+import re
 import shutil
 import subprocess
 import zipfile
@@ -224,3 +225,78 @@ def test_paper000_repetitive_loop_twins_agree_over_20_s(native):
             model.step(k * H)
     for model in (ref, ctrl, plant, lq):
         model.assert_equal()
+
+
+# --- paper 002 --------------------------------------------------------------------------------
+
+AXIS_Y = {"n": 488.3, "m": 534.5}
+
+
+def test_paper002_circle_loop_twins_agree(native):
+    """The true circle (R = 50 mm at 3 m/min, one lap, 6.28 s) through the cross-coupled
+    controller on both axes, run on the Python models; each native twin fed the same inputs."""
+    ref = Twins(native, "ContourReference", {"path": 2})
+    ctrl = Twins(native, "CrossCoupledController", {})
+    x, y = Twins(native, "ServoAxis", {}), Twins(native, "ServoAxis", AXIS_Y)
+    steps = math.ceil(2 * math.pi * 50.0 / 50.0 / H) + 100
+    for k in range(steps):
+        command = ref.compare()
+        xp, yp = x.compare()["p"], y.compare()["p"]
+        ctrl.set_inputs(xc=command["xc"], yc=command["yc"], xp=xp, yp=yp,
+                        **{name: command[name] for name in ("path_type", "theta", "R", "xc0", "yc0")})
+        u = ctrl.compare()
+        x.set_inputs(u=u["ux"])
+        y.set_inputs(u=u["uy"])
+        for model in (ref, ctrl, x, y):
+            model.step(k * H)
+    assert command["theta"] == pytest.approx(0.0, abs=1e-9) and command["xc"] == pytest.approx(0.0, abs=1e-9)
+    for model in (ref, ctrl, x, y):
+        model.assert_equal()
+
+
+@pytest.mark.parametrize("path, parameters", [
+    (0, {"angle": 30.0, "length": 20.0}), (1, {"sides": 1024}), (1, {"sides": 7, "radius": 3.0}),
+    (3, {"length": 10.0, "feedrate": 6.0})])
+def test_contour_paths_twins_agree(native, path, parameters):
+    """Every straight path over its whole length and past its end, from a start time of 0.5 s."""
+    ref = Twins(native, "ContourReference", {"path": path, **parameters}, start_time=0.5)
+    for k in range(7000):
+        ref.compare()
+        ref.step(0.5 + k * H)
+    ref.assert_equal()
+
+
+def test_cross_coupled_controller_refuses_what_python_refuses(native):
+    c, py = native("CrossCoupledController"), python_model("CrossCoupledController")
+    for model in (c,):
+        assert model.enter() == 1 and model.exit() == 1
+    py.enter_initialization_mode()
+    py.exit_initialization_mode()
+    for inputs, message in [({"path_type": 0.5}, "path_type = 0.5 is not a path code; allowed: 0 (line), 1 (circle)"),
+                            ({"path_type": 1.0, "R": 0.0}, "R = 0 mm on a circular path; allowed: (0, inf] mm")]:
+        c.set(**inputs)
+        for key, value in inputs.items():
+            setattr(py, key, value)
+        for name in ("ux", "uy", "eps"):
+            status, _ = c.try_get(name)
+            assert status == 0 and message in c.log()
+            with pytest.raises(ValueError, match=re.escape(message)):
+                getattr(py, f"_get_{name}")()
+        assert c.step(0.0, H) == 0 and message in c.log()
+        with pytest.raises(ValueError, match=re.escape(message)):
+            py.do_step(0.0, H)
+    # eps_exact on a circle needs no positive R, in both
+    assert c.get("eps_exact") == py._get_eps_exact()
+
+
+@pytest.mark.parametrize("name", ["PIDController", "CrossCoupledController"])
+def test_pid_controllers_refuse_a_step_other_than_the_sample_time(native, name):
+    c, py = native(name), python_model(name)
+    c.enter(), c.exit()
+    py.enter_initialization_mode(), py.exit_initialization_mode()
+    message = ("communication step 0.002 s differs from sample_time = 0.001 s, the step the "
+               "controller is discretised at; set sample_time to the communication step")
+    assert c.step(0.0, 2e-3) == 0 and message in c.log()
+    with pytest.raises(ValueError, match=re.escape(message)):
+        py.do_step(0.0, 2e-3)
+    assert c.step(0.0, 1e-3 * (1 + 1e-10)) == 1   # within the Python model's 1e-9 tolerance
