@@ -300,3 +300,73 @@ def test_pid_controllers_refuse_a_step_other_than_the_sample_time(native, name):
     with pytest.raises(ValueError, match=re.escape(message)):
         py.do_step(0.0, 2e-3)
     assert c.step(0.0, 1e-3 * (1 + 1e-10)) == 1   # within the Python model's 1e-9 tolerance
+
+
+# --- paper 001 --------------------------------------------------------------------------------
+
+BENCHMARK_PLANT = {"m1": 1.0, "m2": 1.0, "k1": 0.0, "k2": 1.0, "k3": 0.0, "M": 1.0}
+BENCHMARK_PID = {"Kp": 3.76, "Ki": 1.50, "Kd": 4.70, "tau": 0.0}   # Gc = (4.70 s^2 + 3.76 s + 1.50)/s
+
+
+@pytest.mark.parametrize("shaped", [True, False])
+def test_paper001_shaped_move_twins_agree(native, shaped):
+    """The benchmark move (x_f = 10 m, F_peak = 0.05 N, shaped: 50.5 s; bang-bang: 40 s) and 5 s
+    of settling, on the Python models; each native twin fed the same inputs."""
+    ref = Twins(native, "ShapedReference", {"shaped": shaped})
+    ctrl = Twins(native, "PIDController", BENCHMARK_PID)
+    plant = Twins(native, "TwoMassPlant", BENCHMARK_PLANT)
+    move_time = ref.compare()["move_time"]
+    for k in range(int(move_time / H) + 5000):
+        reference = ref.compare()
+        x1 = plant.compare()["x1"]
+        ctrl.set_inputs(r=reference["r"], y=x1, uff=reference["F_ref"])
+        plant.set_inputs(u=ctrl.compare()["u"])
+        plant.compare()
+        for model in (ref, ctrl, plant):
+            model.step(k * H)
+    assert reference["r"] == 10.0 and abs(x1 - 10.0) < 0.05
+    for model in (ref, ctrl, plant):
+        model.assert_equal()
+
+
+def shaped_design(native, **values):
+    """(alphas, coefficients, move time) of the native design for ShapedReference parameters."""
+    lib = native("ShapedReference").lib
+    alphas, coefficients = (ctypes.c_double * 200)(), (ctypes.c_double * 200)()
+    move_time = ctypes.c_double()
+    status = lib.shaped_design(None, values["n_terms"], values["n"],
+                               *(ctypes.c_double(values[k]) for k in ("omega_0", "gamma", "rho", "x_f", "F_peak", "mass")),
+                               alphas, coefficients, ctypes.byref(move_time))
+    assert status == 1, lib.stub_take_log().decode()
+    count = values["n_terms"]
+    return np.array(alphas[:count]), np.array(coefficients[:count]), move_time.value
+
+
+@pytest.mark.parametrize("parameters", [{}, {"n_terms": 20, "rho": 1.0}, {"n": 1, "gamma": 30.0},
+                                        {"omega_0": 3.0, "x_f": 0.5, "F_peak": 2.0, "mass": 0.3}])
+def test_shaped_design_equals_scipys(native, parameters):
+    """alpha_i (tan x = x), the move time and the least-squares coefficients against
+    shaped_input (numpy and scipy) to 1e-13.
+
+    The coefficients are compared at the native move time: they change 13 times faster than
+    the move time (relative), so the 1e-14 by which scipy's SVD least squares (gelsd) and the
+    native Householder QR differ, moving the move time by 1e-14, moves them by 2e-13 at the
+    respective move times; the outputs are compared end to end by the paper-001 test."""
+    import shaped_input
+
+    values = {"n_terms": 10, "n": 11, "omega_0": 1.0, "gamma": 10.0, "rho": 100.0, "x_f": 10.0,
+              "F_peak": 0.05, "mass": 2.0, **parameters}
+    alphas, coefficients, move_time = shaped_design(native, **values)
+    reference = shaped_input.shaped_input(values["omega_0"], values["gamma"], values["n"], values["x_f"],
+                                          values["F_peak"], values["mass"], n_terms=values["n_terms"],
+                                          rho=values["rho"])
+    at_native_time = shaped_input.shape_coefficients(reference.alphas, reference.band * move_time, values["rho"])
+    at_native_time = values["F_peak"] * at_native_time / shaped_input._peak_abs(reference.alphas, at_native_time)
+    differences = (np.max(np.abs(alphas / reference.alphas - 1)), abs(move_time / reference.move_time - 1),
+                   np.max(np.abs(coefficients - at_native_time)) / np.max(np.abs(at_native_time)),
+                   np.max(np.abs(coefficients - reference.coefficients)) / np.max(np.abs(at_native_time)))
+    print(f"{parameters}: alphas {differences[0]:.2g}, move time {differences[1]:.2g}, coefficients "
+          f"{differences[2]:.2g} (at scipy's move time: {differences[3]:.2g})")
+    assert differences[0] <= 1e-13
+    assert differences[1] <= 1e-13
+    assert differences[2] <= 1e-13

@@ -1,0 +1,586 @@
+/*
+ * ShapedReference, native: the C twin of shaped_reference.py and the design in shaped_input.py
+ * (paper 001, eqs. 10-11, Meckl and Seering), or the bang-bang rival with shaped = false.
+ *
+ * At initialisation it designs what the Python twin designs with numpy and scipy, by the same
+ * algorithms: alpha_i = 2 x_i with tan x_i = x_i (brentq), the coefficients minimising eq. 11 by
+ * least squares on Gauss-Legendre nodes of each half of the move, scaled to the peak force
+ * (a grid, then fminbound), and the move time T_f at which the force, integrated twice over the
+ * mass, travels x_f (a bracket grown by 5 %, then brentq). The Python twin evaluates its profile
+ * a block of samples at a time to save numpy overhead; here each output is the profile's exact
+ * value at the model's time, which is what the block holds.
+ *
+ * Outputs from t = 0, the start of the move: F_ref (N), r (m), v_ref (m/s), move_time (s).
+ *
+ * Saved state: 1 double, the time of the published outputs (the design follows from the
+ * parameters).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "model_info.h"
+#include "native_math.h"
+#include "native_model.h"
+
+#define MAX_TERMS 200
+#define MAX_FREQUENCIES 1000
+
+typedef struct {
+    const Instance *instance;
+    int shaped, n, n_terms;
+    double omega_0, gamma, rho, x_f, F_peak, mass;
+    double start_time;
+    int initialising;
+    /* the design */
+    double alphas[MAX_TERMS], coefficients[MAX_TERMS]; /* coefficients in N */
+    double move_time;
+    /* published */
+    double time, F_ref, v_ref, r;
+} Model;
+
+/* --- eq. 10 and its integrals ------------------------------------------------------------- */
+
+/* term_i(tau) of eq. 10 (order 0) or its first or second integral from 0 (orders 1, 2), as
+ * shaped_input._terms writes them. */
+static double term(double a, double t, int order)
+{
+    double at = a * t, body;
+    if (order == 0)
+        body = a * (0.5 - t) + sin(at) - 0.5 * a * cos(at);
+    else if (order == 1)
+        body = a * (0.5 * t - 0.5 * (t * t)) + (1.0 - cos(at)) / a - 0.5 * sin(at);
+    else
+        body = a * ((t * t) / 4.0 - pow(t, 3.0) / 6.0) + t / a - sin(at) / (a * a)
+             + (cos(at) - 1.0) / (2.0 * a);
+    return body / (a * a);
+}
+
+static double series(const double *alphas, const double *coefficients, int count, double tau,
+                     int order)
+{
+    double sum = 0.0;
+    int i;
+    for (i = 0; i < count; i++)
+        sum += term(alphas[i], tau, order) * coefficients[i];
+    return sum;
+}
+
+/* --- the design ---------------------------------------------------------------------------- */
+
+static double tan_root_function(double x, void *data)
+{
+    (void)data;
+    return sin(x) - x * cos(x);
+}
+
+/* ramp_sine_alphas: x_i lies in (i pi, i pi + pi/2), where sin x - x cos x changes sign once */
+static void ramp_sine_alphas(int count, double *alphas)
+{
+    int i;
+    for (i = 1; i <= count; i++)
+        alphas[i - 1] = 2.0 * brentq(tan_root_function, NULL, i * NATIVE_PI,
+                                     i * NATIVE_PI + NATIVE_PI / 2, 1e-14, 4 * 2.220446049250313e-16,
+                                     NULL);
+}
+
+/* The nodes and weights of _half_interval_nodes(max_rate): Gauss-Legendre of order
+ * 64 + ceil(max_rate) on [0, 1/2] and on [1/2, 1]; tau and w hold 2 * order values. */
+static int half_interval_nodes(double max_rate, double **tau, double **w)
+{
+    int order = 64 + (int)ceil(max_rate), i;
+    double *block = malloc(4 * (size_t)order * sizeof *block);
+    if (!block)
+        return 0;
+    *tau = block;
+    *w = block + 2 * order;
+    /* leggauss' nodes x and weights go where w will be; each pair is read before it is
+     * overwritten with the two half-interval weights */
+    gauss_legendre(order, block + 2 * order, block + 3 * order);
+    for (i = 0; i < order; i++) {
+        double x = (*w)[i], weight = (*w)[order + i];
+        (*tau)[i] = 0.25 * (x + 1.0);
+        (*tau)[order + i] = (*tau)[i] + 0.5;
+        (*w)[i] = (*w)[order + i] = 0.25 * weight;
+    }
+    return 2 * order;
+}
+
+typedef struct {
+    const double *alphas, *band;
+    int terms, frequencies;
+    double rho, x_f, F_peak, mass;
+    double *scratch_coefficients;
+    int failed; /* out of memory or a rank-deficient least-squares problem */
+} Design;
+
+/* shape_coefficients: the B_i minimising eq. 11 for the dimensionless frequencies band * T. */
+static int shape_coefficients(const Design *d, double move_time, double *coefficients)
+{
+    const int L = d->terms, n = d->frequencies;
+    double *tau, *w, *spectral_tau, *spectral_w, *matrix, *target, max_omega = 0.0;
+    double root_rho = sqrt(d->rho);
+    int nodes, spectral_nodes, rows, i, j, k, ok;
+
+    nodes = half_interval_nodes(d->alphas[L - 1], &tau, &w);
+    if (!nodes)
+        return 0;
+    for (k = 0; k < n; k++)
+        max_omega = fmax(max_omega, fabs(d->band[k] * move_time));
+    spectral_nodes = half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), &spectral_tau, &spectral_w);
+    rows = nodes + 2 * n;
+    matrix = malloc(((size_t)rows * (size_t)L + (size_t)rows) * sizeof *matrix);
+    if (!spectral_nodes || !matrix) {
+        free(tau);
+        if (spectral_nodes)
+            free(spectral_tau);
+        free(matrix);
+        return 0;
+    }
+    target = matrix + (size_t)rows * (size_t)L;
+    for (k = 0; k < nodes; k++) {
+        double root_w = sqrt(w[k]);
+        for (i = 0; i < L; i++)
+            matrix[k * L + i] = root_w * term(d->alphas[i], tau[k], 0);
+        target[k] = root_w * (tau[k] < 0.5 ? 1.0 : -1.0);
+    }
+    /* Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, real and imaginary rows */
+    for (j = 0; j < n; j++) {
+        double omega = d->band[j] * move_time, weight = root_rho * omega;
+        for (i = 0; i < L; i++) {
+            double re = 0.0, im = 0.0;
+            for (k = 0; k < spectral_nodes; k++) {
+                double basis = term(d->alphas[i], spectral_tau[k], 0), phase = omega * spectral_tau[k];
+                re += cos(phase) * spectral_w[k] * basis;
+                im += -sin(phase) * spectral_w[k] * basis;
+            }
+            matrix[(nodes + j) * L + i] = weight * re;
+            matrix[(nodes + n + j) * L + i] = weight * im;
+        }
+        target[nodes + j] = target[nodes + n + j] = 0.0;
+    }
+    ok = least_squares(rows, L, matrix, target, coefficients);
+    free(tau);
+    free(spectral_tau);
+    free(matrix);
+    return ok;
+}
+
+typedef struct {
+    const double *alphas, *coefficients;
+    int terms;
+} Profile;
+
+static double negative_abs_force(double tau, void *data)
+{
+    const Profile *p = data;
+    return -fabs(series(p->alphas, p->coefficients, p->terms, tau, 0));
+}
+
+/* _peak_abs: max over [0, 1] of |sum B_i term_i|, a dense grid refined by fminbound */
+static double peak_abs(const double *alphas, const double *coefficients, int terms)
+{
+    int points = 20 * terms + 401, i, best = 0;
+    double step = 1.0 / (points - 1), best_value = -1.0, refined;
+    Profile profile;
+    for (i = 0; i < points; i++) {
+        double tau = i == points - 1 ? 1.0 : i * step + 0.0; /* np.linspace's grid */
+        double value = fabs(series(alphas, coefficients, terms, tau, 0));
+        if (value > best_value) {
+            best_value = value;
+            best = i;
+        }
+    }
+    profile.alphas = alphas;
+    profile.coefficients = coefficients;
+    profile.terms = terms;
+    fminbound(negative_abs_force, &profile, best > 0 ? (best - 1) * step + 0.0 : 0.0,
+              best + 1 < points - 1 ? (best + 1) * step + 0.0 : 1.0, 1e-12, &refined);
+    return fmax(best_value, -refined);
+}
+
+/* normalised(T): peak-normalised coefficients and the travel factor int_0^1 (1 - tau) f dtau */
+static int normalised(Design *d, double move_time, double *coefficients, double *factor)
+{
+    double peak;
+    int i;
+    if (!shape_coefficients(d, move_time, coefficients))
+        return 0;
+    peak = peak_abs(d->alphas, coefficients, d->terms);
+    for (i = 0; i < d->terms; i++)
+        coefficients[i] /= peak;
+    *factor = series(d->alphas, coefficients, d->terms, 1.0, 2);
+    return 1;
+}
+
+static double travel_error(double move_time, void *data)
+{
+    Design *d = data;
+    double factor;
+    if (!normalised(d, move_time, d->scratch_coefficients, &factor)) {
+        d->failed = 1;
+        return NAN;
+    }
+    return d->F_peak * (move_time * move_time) * factor / d->mass - d->x_f;
+}
+
+/* Python's repr of a float: the shortest digits that read back to it, in fixed notation for
+ * decimal exponents in [-4, 16) (with a ".0" when whole) and scientific otherwise. */
+static void python_repr(double x, char *text, size_t size)
+{
+    char digits[32], *mantissa_end;
+    int precision, exponent, count, i;
+    size_t used = 0;
+    for (precision = 1; precision <= 17; precision++) {
+        snprintf(digits, sizeof digits, "%.*e", precision - 1, x);
+        if (strtod(digits, NULL) == x)
+            break;
+    }
+    mantissa_end = strchr(digits, 'e');
+    exponent = atoi(mantissa_end + 1);
+    *mantissa_end = '\0';
+    {   /* the significant digits alone, without sign and point */
+        char *read = digits, *write = digits;
+        if (*read == '-') {
+            if (used + 1 < size)
+                text[used++] = '-';
+            read++;
+        }
+        for (; *read; read++)
+            if (*read != '.')
+                *write++ = *read;
+        *write = '\0';
+        count = (int)(write - digits);
+    }
+#define PUT(c) do { if (used + 1 < size) text[used++] = (c); } while (0)
+    if (exponent < -4 || exponent >= 16) {
+        PUT(digits[0]);
+        if (count > 1) {
+            PUT('.');
+            for (i = 1; i < count; i++)
+                PUT(digits[i]);
+        }
+        used += (size_t)snprintf(text + used, size - used, "e%c%02d", exponent < 0 ? '-' : '+',
+                                 exponent < 0 ? -exponent : exponent);
+        if (used >= size)
+            used = size - 1;
+    } else if (exponent >= 0) {
+        for (i = 0; i <= exponent; i++)
+            PUT(i < count ? digits[i] : '0');
+        PUT('.');
+        if (count > exponent + 1)
+            for (i = exponent + 1; i < count; i++)
+                PUT(digits[i]);
+        else
+            PUT('0');
+    } else {
+        PUT('0');
+        PUT('.');
+        for (i = 0; i < -exponent - 1; i++)
+            PUT('0');
+        for (i = 0; i < count; i++)
+            PUT(digits[i]);
+    }
+#undef PUT
+    text[used] = '\0';
+}
+
+/* shaped_input(): alpha_i, the coefficients (N) and the move time T_f (s) of the design, for
+ * parameters inside the FMU's ranges; 0 (logged) where the Python twin raises. Not static: the
+ * tests compare the design with scipy's. */
+int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, double gamma,
+                  double rho, double x_f, double F_peak, double mass, double *alphas,
+                  double *coefficients, double *move_time)
+{
+    double band[MAX_FREQUENCIES], scratch[MAX_TERMS], factor, low, high;
+    Design d;
+    int i, found = 0, converged;
+
+    if (n == 1) {
+        band[0] = omega_0;
+    } else {
+        double step = 2.0 / (n - 1);
+        for (i = 0; i < n; i++) {
+            double y = i == n - 1 ? 1.0 : i * step + -1.0; /* np.linspace(-1, 1, n) */
+            band[i] = omega_0 * (1.0 + gamma / 100.0 * y);
+        }
+    }
+    ramp_sine_alphas(n_terms, alphas);
+    d.alphas = alphas;
+    d.band = band;
+    d.terms = n_terms;
+    d.frequencies = n;
+    d.rho = rho;
+    d.x_f = x_f;
+    d.F_peak = F_peak;
+    d.mass = mass;
+    d.scratch_coefficients = scratch;
+    d.failed = 0;
+
+    low = high = 2.0 * sqrt(x_f * mass / F_peak); /* the bang-bang move time */
+    for (i = 0; i < 200 && !d.failed; i++) {
+        high *= 1.05;
+        if (travel_error(high, &d) > 0.0) {
+            found = 1;
+            break;
+        }
+        low = high;
+    }
+    if (d.failed) {
+        layer_log(instance, 3, "the shaped input's least-squares problem is singular or out of "
+                  "memory (n_terms = %d, n = %d)", n_terms, n);
+        return 0;
+    }
+    if (!found) {
+        char travel[32], weight[32];
+        python_repr(x_f, travel, sizeof travel);
+        python_repr(rho, weight, sizeof weight);
+        layer_log(instance, 3, "no move time up to %.4g s reaches travel %s m; rho = %s may be "
+                  "too large for n_terms = %d", high, travel, weight, n_terms);
+        return 0;
+    }
+    *move_time = brentq(travel_error, &d, low, high, 1e-12 * high, 1e-13, &converged);
+    if (d.failed || !converged || !normalised(&d, *move_time, coefficients, &factor)) {
+        layer_log(instance, 3, "the shaped input's move time did not converge between %g s and "
+                  "%g s", low, high);
+        return 0;
+    }
+    for (i = 0; i < n_terms; i++)
+        coefficients[i] *= F_peak;
+    return 1;
+}
+
+/* --- the profile at a time ----------------------------------------------------------------- */
+
+static void publish(Model *p, double t)
+{
+    double T = p->move_time;
+    p->time = t;
+    if (!p->shaped) { /* BangBangInput */
+        double half = 0.5 * T, accel = p->F_peak / p->mass, clipped = fmin(fmax(t, 0.0), T);
+        p->F_ref = t >= 0.0 && t < half ? p->F_peak : t >= half && t < T ? -p->F_peak : 0.0;
+        p->v_ref = p->F_peak / p->mass * (clipped < half ? clipped : T - clipped);
+        p->r = clipped < half ? 0.5 * accel * (clipped * clipped)
+                              : p->x_f - 0.5 * accel * ((T - clipped) * (T - clipped));
+    } else {            /* ShapedInput */
+        double tau = fmin(fmax(t / T, 0.0), 1.0);
+        const double *a = p->alphas, *b = p->coefficients;
+        int count = p->n_terms;
+        p->F_ref = t >= 0.0 && t <= T ? series(a, b, count, tau, 0) : 0.0;
+        p->v_ref = t >= 0.0 && t < T ? T / p->mass * series(a, b, count, tau, 1) : 0.0;
+        p->r = t >= T ? p->x_f : t >= 0.0 ? T * T / p->mass * series(a, b, count, tau, 2) : 0.0;
+    }
+}
+
+static int prepare(Model *p)
+{
+    if (p->shaped) {
+        if (!shaped_design(p->instance, p->n_terms, p->n, p->omega_0, p->gamma, p->rho, p->x_f,
+                           p->F_peak, p->mass, p->alphas, p->coefficients, &p->move_time))
+            return 0;
+    } else {
+        p->move_time = 2.0 * sqrt(p->x_f * p->mass / p->F_peak);
+    }
+    publish(p, p->start_time);
+    return 1;
+}
+
+int model_instantiate(Instance *instance, const char *resources, void **model)
+{
+    Model *p = calloc(1, sizeof *p);
+    (void)resources;
+    if (!p) {
+        layer_log(instance, 3, "out of memory");
+        return 0;
+    }
+    p->instance = instance;
+    p->shaped = START_shaped;
+    p->omega_0 = START_omega_0;
+    p->gamma = START_gamma;
+    p->n = START_n;
+    p->n_terms = START_n_terms;
+    p->rho = START_rho;
+    p->x_f = START_x_f;
+    p->F_peak = START_F_peak;
+    p->mass = START_mass;
+    *model = p;
+    return 1;
+}
+
+void model_free(void *model) { free(model); }
+
+int model_setup_experiment(void *model, double start_time)
+{
+    ((Model *)model)->start_time = start_time;
+    return 1;
+}
+
+int model_enter_initialization(void *model)
+{
+    Model *p = model;
+    p->initialising = 1;
+    return prepare(p);
+}
+
+int model_exit_initialization(void *model)
+{
+    Model *p = model;
+    p->initialising = 0;
+    return prepare(p);
+}
+
+int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
+{
+    Model *p = model;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        switch (vr[i]) {
+        case VR_F_ref: value[i] = p->F_ref; break;
+        case VR_r: value[i] = p->r; break;
+        case VR_v_ref: value[i] = p->v_ref; break;
+        case VR_move_time: value[i] = p->move_time; break;
+        case VR_omega_0: value[i] = p->omega_0; break;
+        case VR_gamma: value[i] = p->gamma; break;
+        case VR_rho: value[i] = p->rho; break;
+        case VR_x_f: value[i] = p->x_f; break;
+        case VR_F_peak: value[i] = p->F_peak; break;
+        case VR_mass: value[i] = p->mass; break;
+        default:
+            layer_log(p->instance, 3, "no Real variable has value reference %u", vr[i]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
+{
+    Model *p = model;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        switch (vr[i]) {
+        case VR_omega_0: p->omega_0 = value[i]; break;
+        case VR_gamma: p->gamma = value[i]; break;
+        case VR_rho: p->rho = value[i]; break;
+        case VR_x_f: p->x_f = value[i]; break;
+        case VR_F_peak: p->F_peak = value[i]; break;
+        case VR_mass: p->mass = value[i]; break;
+        default:
+            layer_log(p->instance, 3, "no settable Real variable has value reference %u", vr[i]);
+            return 0;
+        }
+    }
+    return nvr > 0 && p->initialising ? prepare(p) : 1;
+}
+
+int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
+{
+    Model *p = model;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] == VR_n)
+            value[i] = p->n;
+        else if (vr[i] == VR_n_terms)
+            value[i] = p->n_terms;
+        else {
+            layer_log(p->instance, 3, "no Integer variable has value reference %u", vr[i]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
+{
+    Model *p = model;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] == VR_n)
+            p->n = value[i];
+        else if (vr[i] == VR_n_terms)
+            p->n_terms = value[i];
+        else {
+            layer_log(p->instance, 3, "no settable Integer variable has value reference %u", vr[i]);
+            return 0;
+        }
+    }
+    return nvr > 0 && p->initialising ? prepare(p) : 1;
+}
+
+int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
+{
+    Model *p = model;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] != VR_shaped) {
+            layer_log(p->instance, 3, "no Boolean variable has value reference %u", vr[i]);
+            return 0;
+        }
+        value[i] = p->shaped;
+    }
+    return 1;
+}
+
+int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[])
+{
+    Model *p = model;
+    size_t i;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] != VR_shaped) {
+            layer_log(p->instance, 3, "no Boolean variable has value reference %u", vr[i]);
+            return 0;
+        }
+        p->shaped = value[i] != 0;
+    }
+    return nvr > 0 && p->initialising ? prepare(p) : 1;
+}
+
+int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
+{
+    Model *p = model;
+    (void)value;
+    if (nvr > 0) {
+        layer_log(p->instance, 3, "no String variable has value reference %u", vr[0]);
+        return 0;
+    }
+    return 1;
+}
+
+int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
+{
+    return model_get_string(model, vr, nvr, (const char **)value);
+}
+
+int model_do_step(void *model, double time, double h)
+{
+    publish(model, time + h);
+    return 1;
+}
+
+int model_save_state(void *model, StateBuffer *buffer)
+{
+    Model *p = model;
+    if (state_put_double(buffer, p->time))
+        return 1;
+    layer_log(p->instance, 3, "out of memory saving the state");
+    return 0;
+}
+
+int model_load_state(void *model, const unsigned char *data, size_t size)
+{
+    static const char *const names[1] = {"time"};
+    Model *p = model;
+    StateReader reader;
+    double time;
+    if (!state_check_size(p->instance, MODEL_IDENTIFIER, STATE_SIZE(1, 0), size))
+        return 0;
+    reader.data = data;
+    reader.size = size;
+    reader.position = 0;
+    time = state_get_double(&reader);
+    if (!state_check_finite(p->instance, MODEL_IDENTIFIER, &time, names, 1))
+        return 0;
+    publish(p, time);
+    return 1;
+}
