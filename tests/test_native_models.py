@@ -20,6 +20,7 @@ import importlib
 import math
 import re
 import shutil
+import struct
 import subprocess
 import zipfile
 from pathlib import Path
@@ -160,33 +161,44 @@ class Twins:
 
     def __init__(self, native, name: str, parameters: dict, start_time: float = 0.0):
         self.c, self.py = native(name), python_model(name)
-        self.outputs = [v.name for v in self.c.variables.values() if v.causality == "output"]
+        self.outputs = [v.name for v in self.c.variables.values()
+                        if v.causality == "output" and v.type == "Real"]
+        self._output_vrs = (ctypes.c_uint * len(self.outputs))(
+            *(self.c.variables[name].valueReference for name in self.outputs))
+        self._output_values = (ctypes.c_double * len(self.outputs))()
+        self._getters = [self.py.vars[vr].getter for vr in self._output_vrs]
+        self.worst = {name: 0.0 for name in self.outputs}
         self.c.setup(start_time)
         self.py.setup_experiment(start_time, None, None)
         assert self.c.enter() == 1, self.c.log()
         self.py.enter_initialization_mode()
-        self._setters = {v.name: v.setter for v in self.py.vars.values()}
-        self._getters = {name: self.py.vars[self.c.variables[name].valueReference].getter
-                         for name in self.outputs}
+        self.compare()
+        setters = {v.name: v.setter for v in self.py.vars.values()}
         for key, value in parameters.items():   # in initialisation mode: each set re-derives
             self.c.set(**{key: value})
-            self._setters[key](value)
+            setters[key](value)
+            self.compare()
         assert self.c.exit() == 1, self.c.log()
         self.py.exit_initialization_mode()
-        self.worst = {name: 0.0 for name in self.outputs}
 
     def set_inputs(self, **values) -> None:
-        self.c.set(**values)
+        vrs = (ctypes.c_uint * len(values))(*(self.c.variables[k].valueReference for k in values))
+        numbers = (ctypes.c_double * len(values))(*values.values())
+        assert self.c.lib.model_set_real(self.c.handle, vrs, ctypes.c_size_t(len(values)), numbers) == 1
         for key, value in values.items():
             setattr(self.py, key, value)
 
     def compare(self) -> dict:
-        """Both twins' outputs now; records the largest relative difference of each."""
+        """Both twins' outputs now, as the Python twin gives them; records the largest
+        difference of each (relative where the value exceeds 1)."""
+        assert self.c.lib.model_get_real(self.c.handle, self._output_vrs, ctypes.c_size_t(len(self.outputs)),
+                                         self._output_values) == 1, self.c.log()
         values = {}
-        for name in self.outputs:
-            ours, theirs = self.c.get(name), float(self._getters[name]())
+        for name, ours, getter in zip(self.outputs, self._output_values, self._getters):
+            theirs = float(getter())
             difference = abs(ours - theirs) / max(1.0, abs(theirs))
-            self.worst[name] = max(self.worst[name], difference)
+            if difference > self.worst[name]:
+                self.worst[name] = difference
             values[name] = theirs
         return values
 
@@ -200,8 +212,6 @@ class Twins:
         assert worst <= tolerance, f"largest differences: {self.worst}"
 
 
-def twins_close(a: float, b: float, tolerance: float) -> bool:
-    return abs(a - b) <= tolerance * max(1.0, abs(b))
 
 
 # --- paper 000 --------------------------------------------------------------------------------
@@ -308,7 +318,7 @@ BENCHMARK_PLANT = {"m1": 1.0, "m2": 1.0, "k1": 0.0, "k2": 1.0, "k3": 0.0, "M": 1
 BENCHMARK_PID = {"Kp": 3.76, "Ki": 1.50, "Kd": 4.70, "tau": 0.0}   # Gc = (4.70 s^2 + 3.76 s + 1.50)/s
 
 
-@pytest.mark.parametrize("shaped", [True, False])
+@pytest.mark.parametrize("shaped", [True, pytest.param(False, marks=pytest.mark.slow)])
 def test_paper001_shaped_move_twins_agree(native, shaped):
     """The benchmark move (x_f = 10 m, F_peak = 0.05 N, shaped: 50.5 s; bang-bang: 40 s) and 5 s
     of settling, on the Python models; each native twin fed the same inputs."""
@@ -342,8 +352,9 @@ def shaped_design(native, **values):
     return np.array(alphas[:count]), np.array(coefficients[:count]), move_time.value
 
 
-@pytest.mark.parametrize("parameters", [{}, {"n_terms": 20, "rho": 1.0}, {"n": 1, "gamma": 30.0},
-                                        {"omega_0": 3.0, "x_f": 0.5, "F_peak": 2.0, "mass": 0.3}])
+@pytest.mark.parametrize("parameters", [
+    {}, {"n": 1, "gamma": 30.0}, pytest.param({"n_terms": 20, "rho": 1.0}, marks=pytest.mark.slow),
+    pytest.param({"omega_0": 3.0, "x_f": 0.5, "F_peak": 2.0, "mass": 0.3}, marks=pytest.mark.slow)])
 def test_shaped_design_equals_scipys(native, parameters):
     """alpha_i (tan x = x), the move time and the least-squares coefficients against
     shaped_input (numpy and scipy) to 1e-13.
@@ -370,3 +381,174 @@ def test_shaped_design_equals_scipys(native, parameters):
     assert differences[0] <= 1e-13
     assert differences[1] <= 1e-13
     assert differences[2] <= 1e-13
+
+
+# --- what the Python models take from scipy.linalg.expm ----------------------------------------
+
+def native_expm(lib, matrix: np.ndarray) -> np.ndarray:
+    matrix = np.ascontiguousarray(matrix, dtype=float)
+    result = np.empty_like(matrix)
+    assert lib.expm_matrix(matrix.shape[0], matrix.ctypes.data_as(ctypes.c_void_p),
+                           result.ctypes.data_as(ctypes.c_void_p)) == 1
+    return result
+
+
+def native_zoh(lib, a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    a, b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
+    ad, bd = np.empty_like(a), np.empty_like(b)
+    pointer = lambda array: array.ctypes.data_as(ctypes.c_void_p)
+    assert lib.zoh_discretise(a.shape[0], pointer(a), pointer(b), ctypes.c_double(h), pointer(ad), pointer(bd)) == 1
+    return ad, bd
+
+
+def relative_difference(ours: np.ndarray, theirs: np.ndarray) -> float:
+    return float(np.max(np.abs(ours - theirs)) / np.max(np.abs(theirs)))
+
+
+@pytest.mark.parametrize("h", [1e-4, 1e-3, 1e-2, 0.1, 1.0])
+def test_step_matrices_equal_scipys(native, h):
+    """The plants' ZOH step matrices (papers 000 and 001, the x-y axes) against scipy to 1e-13."""
+    from servo_axis import axis_matrices, axis_step_matrices
+    from two_mass_plant import plant_matrices, zoh_step_matrices
+
+    lib = native("TwoMassPlant").lib
+    for parameters in [(2.5, 2.3449, 196.0, 196.0, 784.0, 0.0, 0.0, 0.0, 5.59),   # paper 000
+                       (1.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0),             # paper 001
+                       (2.0, 0.8, 150.0, 60.0, 500.0, 3.0, 0.5, 1.5, 4.0)]:       # damped
+        a, b = plant_matrices(*parameters)
+        for ours, theirs in zip(native_zoh(lib, a, b, h), zoh_step_matrices(a, b, h)):
+            assert relative_difference(ours, theirs) <= 1e-13, (parameters, h)
+    for n, m in [(613.4, 701.0), (488.3, 534.5), (613.4, 0.0)]:    # upper triangular
+        a, b = axis_matrices(n, m)
+        for ours, theirs in zip(native_zoh(lib, a, b, h), axis_step_matrices(n, m, h)):
+            assert relative_difference(ours, theirs) <= 1e-13, (n, m, h)
+
+
+@pytest.mark.parametrize("norm", [0.01, 0.2, 0.9, 2.0, 4.5, 20.0, 300.0])
+@pytest.mark.parametrize("shape", ["full", "upper", "lower"])
+def test_expm_equals_scipys_for_every_pade_order(native, norm, shape):
+    """Random 5x5 matrices whose 1-norms pick each Pade order (3 ... 13) and scaling, full and
+    triangular (scipy recomputes a triangular matrix's diagonals while squaring)."""
+    from scipy.linalg import expm
+
+    lib = native("TwoMassPlant").lib
+    matrix = np.random.default_rng(int(norm * 100)).standard_normal((5, 5))
+    matrix = {"full": matrix, "upper": np.triu(matrix), "lower": np.tril(matrix)}[shape]
+    matrix *= norm / np.abs(matrix).sum(axis=0).max()
+    assert relative_difference(native_expm(lib, matrix), expm(matrix)) <= 1e-13
+
+
+# --- saved states -------------------------------------------------------------------------------
+
+def synthetic_inputs(k: int) -> dict:
+    """Smooth inputs of every model at sample k (path inputs on a circle of R = 50 mm)."""
+    wave = math.sin(0.01 * k)
+    return {"u": 2.0 * wave, "r": wave, "y": 0.9 * wave, "uff": 0.1 * wave, "x1": 0.8 * wave,
+            "v1": math.cos(0.01 * k), "x2": 0.7 * wave, "v2": 0.5 * wave,
+            "xc": 50.0 * wave, "yc": 50.0 - 50.0 * math.cos(0.01 * k), "xp": 49.9 * wave,
+            "yp": 50.0 - 49.9 * math.cos(0.01 * k), "path_type": 1.0, "theta": 0.01 * k, "R": 50.0,
+            "xc0": 0.0, "yc0": 50.0}
+
+
+# payload sizes in bytes, as each model's header comment documents them
+PAYLOAD = {"TwoMassPlant": 40, "ServoAxis": 24, "LQController": 80, "RepetitiveController": 36 + 8 * 2000,
+           "PIDController": 48, "CrossCoupledController": 144, "PeriodicReference": 8,
+           "ContourReference": 8, "ShapedReference": 8}
+
+
+class Driven:
+    """A native model alone, stepped with synthetic inputs; its outputs recorded."""
+
+    def __init__(self, native, name: str):
+        self.model = native(name)
+        self.inputs = [v.name for v in self.model.variables.values() if v.causality == "input"]
+        self.outputs = [v.name for v in self.model.variables.values() if v.causality == "output"]
+        assert self.model.enter() == 1 and self.model.exit() == 1, self.model.log()
+
+    def run(self, first: int, count: int) -> list:
+        record = []
+        for k in range(first, first + count):
+            inputs = synthetic_inputs(k)
+            self.model.set(**{name: inputs[name] for name in self.inputs})
+            record.append([self.model.get(name) for name in self.outputs])
+            assert self.model.step(k * H, H) == 1, self.model.log()
+        return record
+
+    def now(self) -> list:
+        return [self.model.get(name) for name in self.outputs + self.inputs]
+
+
+@pytest.mark.parametrize("name", sorted(MODELS_C))
+def test_saved_state_continues_exactly(native, name):
+    driven = Driven(native, name)
+    start = 2300 if name == "RepetitiveController" else 100   # past the delay line's first period
+    driven.run(0, start)
+    state = driven.model.save()
+    assert len(state) == PAYLOAD[name]
+    first = driven.run(start, 300)
+    assert driven.model.load(state) == 1, driven.model.log()
+    assert driven.run(start, 300) == first    # bit for bit
+
+
+@pytest.mark.parametrize("name", sorted(MODELS_C))
+def test_load_refuses_a_payload_of_the_wrong_size_and_keeps_the_model(native, name):
+    driven = Driven(native, name)
+    driven.run(0, 50)
+    state, before = driven.model.save(), driven.now()
+    driven.model.log()
+    for wrong in (state[:-1], state + b"\0", b""):
+        assert driven.model.load(wrong) == 0
+        assert f"{name} state: expected {len(state)} bytes, got {len(wrong)}" in driven.model.log()
+    assert driven.now() == before
+
+
+@pytest.mark.parametrize("name", sorted(MODELS_C))
+def test_load_refuses_a_value_no_model_has(native, name):
+    driven = Driven(native, name)
+    driven.run(0, 50)
+    state, before = driven.model.save(), driven.now()
+    driven.model.log()
+    corrupt = bytearray(state)
+    corrupt[0:8] = struct.pack("<d", math.nan)    # every payload starts with a double
+    assert driven.model.load(bytes(corrupt)) == 0 and "is not finite" in driven.model.log()
+    assert driven.now() == before
+
+
+def test_repetitive_state_refuses_a_head_outside_the_delay_line(native):
+    driven = Driven(native, "RepetitiveController")
+    driven.run(0, 2300)
+    state, before = driven.model.save(), driven.now()
+    head = struct.unpack_from("<i", state, 32)[0]
+    assert head == 2300 % 2000
+    for wrong in (2000, -1):
+        corrupt = bytearray(state)
+        struct.pack_into("<i", corrupt, 32, wrong)
+        assert driven.model.load(bytes(corrupt)) == 0
+        assert f"delay line head {wrong} is outside [0, N) = [0, 2000)" in driven.model.log()
+    assert driven.now() == before
+
+
+def test_saved_state_is_little_endian_doubles_in_the_documented_order(native):
+    driven = Driven(native, "PIDController")
+    driven.run(0, 10)
+    state = driven.model.save()
+    r, y, uff = struct.unpack_from("<3d", state)
+    assert (r, y, uff) == (driven.model.get("r"), driven.model.get("y"), driven.model.get("uff"))
+    assert struct.unpack_from("<d", state, 40)[0] == driven.model.get("e")   # e(k-1) = r - y
+
+
+# --- portability --------------------------------------------------------------------------------
+
+NATIVE_SOURCES = sorted({source for name in MODELS_C for source in map(str, sources(name))})
+
+
+@pytest.mark.skipif(shutil.which("x86_64-w64-mingw32-gcc") is None, reason="mingw-w64 not installed")
+@pytest.mark.parametrize("name", sorted(MODELS_C))
+def test_native_sources_compile_for_win64(fmu_dir, tmp_path, name):
+    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
+        (tmp_path / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml")))
+    for source in sources(name):
+        result = subprocess.run(["x86_64-w64-mingw32-gcc", *CFLAGS, "-c", "-I", str(tmp_path),
+                                 "-I", str(ROOT / "fmi_export"), "-I", str(MODELS), str(source),
+                                 "-o", str(tmp_path / (source.stem + ".o"))], capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr
