@@ -19,6 +19,7 @@ typedef struct {
     const Instance *instance;
     double L, amplitude;
     double start_time;
+    int initialising;
     double time, r;
 } Model;
 
@@ -56,13 +57,17 @@ int model_setup_experiment(void *model, double start_time)
 int model_enter_initialization(void *model)
 {
     Model *p = model;
+    p->initialising = 1;
     publish(p, p->start_time);
     return 1;
 }
 
 int model_exit_initialization(void *model)
 {
-    return model_enter_initialization(model);
+    Model *p = model;
+    p->initialising = 0;
+    publish(p, p->start_time);
+    return 1;
 }
 
 int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
@@ -96,8 +101,9 @@ int model_set_real(void *model, const unsigned int vr[], size_t nvr, const doubl
             layer_log(p->instance, 3, "no settable Real variable has value reference %u", vr[i]);
             return 0;
         }
-        publish(p, p->start_time);
     }
+    if (nvr > 0 && p->initialising)
+        publish(p, p->start_time);
     return 1;
 }
 

@@ -6,14 +6,18 @@
  * algorithms: alpha_i = 2 x_i with tan x_i = x_i (brentq), the coefficients minimising eq. 11 by
  * least squares on Gauss-Legendre nodes of each half of the move, scaled to the peak force
  * (a grid, then fminbound), and the move time T_f at which the force, integrated twice over the
- * mass, travels x_f (a bracket grown by 5 %, then brentq). The Python twin evaluates its profile
- * a block of samples at a time to save numpy overhead; here each output is the profile's exact
- * value at the model's time, which is what the block holds.
+ * mass, travels x_f (a bracket grown by 5 %, then brentq).
+ *
+ * The Python twin evaluates its profile a block of 1000 samples at a time (to save numpy
+ * overhead) on the grid t0 + h j, and answers a time within 1e-9 h of that grid with the grid
+ * point's value. Here each output is the profile's value at the same grid point, computed when
+ * asked: the bang-bang force jumps at T_f / 2 and T_f, which paper 001's benchmark puts on the
+ * 1 ms grid, so a time one rounding away from the grid point would give the other side's value.
  *
  * Outputs from t = 0, the start of the move: F_ref (N), r (m), v_ref (m/s), move_time (s).
  *
- * Saved state: 1 double, the time of the published outputs (the design follows from the
- * parameters).
+ * Saved state: 3 doubles, the time of the published outputs (a grid point), the grid's origin
+ * t0 and its spacing h (> 0); the design follows from the parameters.
  */
 #include <math.h>
 #include <stdio.h>
@@ -26,6 +30,8 @@
 
 #define MAX_TERMS 200
 #define MAX_FREQUENCIES 1000
+#define BLOCK 1000                /* shaped_reference._BLOCK: samples on one grid */
+#define FIRST_SPACING 1e-3        /* fmu_glue.COMMUNICATION_STEP: the first grid's spacing */
 
 typedef struct {
     const Instance *instance;
@@ -36,6 +42,7 @@ typedef struct {
     /* the design */
     double alphas[MAX_TERMS], coefficients[MAX_TERMS]; /* coefficients in N */
     double move_time;
+    double grid_origin, grid_spacing; /* the Python twin's current block: t0, h */
     /* published */
     double time, F_ref, v_ref, r;
 } Model;
@@ -353,7 +360,7 @@ int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, 
 
 /* --- the profile at a time ----------------------------------------------------------------- */
 
-static void publish(Model *p, double t)
+static void evaluate(Model *p, double t)
 {
     double T = p->move_time;
     p->time = t;
@@ -373,6 +380,24 @@ static void publish(Model *p, double t)
     }
 }
 
+/* ProfileLookahead.at: the grid point of time, or a new grid from time with this spacing */
+static void publish(Model *p, double time, double spacing)
+{
+    if (fabs(spacing - p->grid_spacing) <= 1e-9 * spacing) {
+        double index = round((time - p->grid_origin) / spacing);
+        if (index >= 0 && index < BLOCK) {
+            double point = p->grid_origin + spacing * index;
+            if (fabs(point - time) <= 1e-9 * spacing) {
+                evaluate(p, point);
+                return;
+            }
+        }
+    }
+    p->grid_origin = time;
+    p->grid_spacing = spacing;
+    evaluate(p, time);
+}
+
 static int prepare(Model *p)
 {
     if (p->shaped) {
@@ -382,7 +407,8 @@ static int prepare(Model *p)
     } else {
         p->move_time = 2.0 * sqrt(p->x_f * p->mass / p->F_peak);
     }
-    publish(p, p->start_time);
+    p->grid_spacing = 0.0; /* a new design starts a new grid */
+    publish(p, p->start_time, FIRST_SPACING);
     return 1;
 }
 
@@ -536,32 +562,38 @@ int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const in
     return nvr > 0 && p->initialising ? prepare(p) : 1;
 }
 
-int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
+static int no_variable(void *model, const char *type, const unsigned int vr[], size_t nvr)
 {
-    Model *p = model;
-    (void)value;
     if (nvr > 0) {
-        layer_log(p->instance, 3, "no String variable has value reference %u", vr[0]);
+        layer_log(((Model *)model)->instance, 3, "no %s variable has value reference %u", type, vr[0]);
         return 0;
     }
     return 1;
 }
 
+int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
+{
+    (void)value;
+    return no_variable(model, "String", vr, nvr);
+}
+
 int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
 {
-    return model_get_string(model, vr, nvr, (const char **)value);
+    (void)value;
+    return no_variable(model, "String", vr, nvr);
 }
 
 int model_do_step(void *model, double time, double h)
 {
-    publish(model, time + h);
+    publish(model, time + h, h);
     return 1;
 }
 
 int model_save_state(void *model, StateBuffer *buffer)
 {
     Model *p = model;
-    if (state_put_double(buffer, p->time))
+    if (state_put_double(buffer, p->time) && state_put_double(buffer, p->grid_origin)
+        && state_put_double(buffer, p->grid_spacing))
         return 1;
     layer_log(p->instance, 3, "out of memory saving the state");
     return 0;
@@ -569,18 +601,27 @@ int model_save_state(void *model, StateBuffer *buffer)
 
 int model_load_state(void *model, const unsigned char *data, size_t size)
 {
-    static const char *const names[1] = {"time"};
+    static const char *const names[3] = {"time", "grid origin", "grid spacing"};
     Model *p = model;
     StateReader reader;
-    double time;
-    if (!state_check_size(p->instance, MODEL_IDENTIFIER, STATE_SIZE(1, 0), size))
+    double values[3];
+    int i;
+    if (!state_check_size(p->instance, MODEL_IDENTIFIER, STATE_SIZE(3, 0), size))
         return 0;
     reader.data = data;
     reader.size = size;
     reader.position = 0;
-    time = state_get_double(&reader);
-    if (!state_check_finite(p->instance, MODEL_IDENTIFIER, &time, names, 1))
+    for (i = 0; i < 3; i++)
+        values[i] = state_get_double(&reader);
+    if (!state_check_finite(p->instance, MODEL_IDENTIFIER, values, names, 3))
         return 0;
-    publish(p, time);
+    if (!(values[2] > 0.0)) {
+        layer_log(p->instance, 3, "%s state: grid spacing %g s is not > 0", MODEL_IDENTIFIER,
+                  values[2]);
+        return 0;
+    }
+    p->grid_origin = values[1];
+    p->grid_spacing = values[2];
+    evaluate(p, values[0]);
     return 1;
 }

@@ -177,20 +177,25 @@ int model_set_real(void *model, const unsigned int vr[], size_t nvr, const doubl
     return 1;
 }
 
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
+static int no_variable(void *model, const char *type, const unsigned int vr[], size_t nvr)
 {
-    Model *p = model;
-    (void)value;
     if (nvr > 0) {
-        layer_log(p->instance, 3, "no Integer variable has value reference %u", vr[0]);
+        layer_log(((Model *)model)->instance, 3, "no %s variable has value reference %u", type, vr[0]);
         return 0;
     }
     return 1;
 }
 
+int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
+{
+    (void)value;
+    return no_variable(model, "Integer", vr, nvr);
+}
+
 int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
 {
-    return model_get_integer(model, vr, nvr, (int *)value);
+    (void)value;
+    return no_variable(model, "Integer", vr, nvr);
 }
 
 int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
@@ -225,18 +230,14 @@ int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const in
 
 int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
 {
-    Model *p = model;
     (void)value;
-    if (nvr > 0) {
-        layer_log(p->instance, 3, "no String variable has value reference %u", vr[0]);
-        return 0;
-    }
-    return 1;
+    return no_variable(model, "String", vr, nvr);
 }
 
 int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
 {
-    return model_get_string(model, vr, nvr, (const char **)value);
+    (void)value;
+    return no_variable(model, "String", vr, nvr);
 }
 
 int model_do_step(void *model, double time, double h)

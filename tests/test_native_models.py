@@ -276,6 +276,19 @@ def test_contour_paths_twins_agree(native, path, parameters):
     ref.assert_equal()
 
 
+@pytest.mark.parametrize("name, parameters, start_time", [
+    ("PeriodicReference", {"L": 1.5, "amplitude": 0.2}, 0.3),
+    ("ShapedReference", {"x_f": 0.02, "F_peak": 0.5, "mass": 1.0}, -0.25),   # before the move, then a short one
+    ("ShapedReference", {"shaped": False, "x_f": 0.02, "F_peak": 0.5, "mass": 1.0}, -0.25)])
+def test_references_from_a_start_time_twins_agree(native, name, parameters, start_time):
+    """A reference published from initialisation on at the start time, then at each step's end."""
+    ref = Twins(native, name, parameters, start_time=start_time)
+    for k in range(2000):
+        ref.compare()
+        ref.step(start_time + k * H)
+    ref.assert_equal()
+
+
 def test_cross_coupled_controller_refuses_what_python_refuses(native):
     c, py = native("CrossCoupledController"), python_model("CrossCoupledController")
     for model in (c,):
@@ -453,7 +466,7 @@ def synthetic_inputs(k: int) -> dict:
 # payload sizes in bytes, as each model's header comment documents them
 PAYLOAD = {"TwoMassPlant": 40, "ServoAxis": 24, "LQController": 80, "RepetitiveController": 36 + 8 * 2000,
            "PIDController": 48, "CrossCoupledController": 144, "PeriodicReference": 8,
-           "ContourReference": 8, "ShapedReference": 8}
+           "ContourReference": 8, "ShapedReference": 24}
 
 
 class Driven:
@@ -539,16 +552,20 @@ def test_saved_state_is_little_endian_doubles_in_the_documented_order(native):
 
 # --- portability --------------------------------------------------------------------------------
 
-NATIVE_SOURCES = sorted({source for name in MODELS_C for source in map(str, sources(name))})
-
-
 @pytest.mark.skipif(shutil.which("x86_64-w64-mingw32-gcc") is None, reason="mingw-w64 not installed")
-@pytest.mark.parametrize("name", sorted(MODELS_C))
-def test_native_sources_compile_for_win64(fmu_dir, tmp_path, name):
-    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
-        (tmp_path / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml")))
-    for source in sources(name):
-        result = subprocess.run(["x86_64-w64-mingw32-gcc", *CFLAGS, "-c", "-I", str(tmp_path),
-                                 "-I", str(ROOT / "fmi_export"), "-I", str(MODELS), str(source),
-                                 "-o", str(tmp_path / (source.stem + ".o"))], capture_output=True, text=True)
-        assert result.returncode == 0, result.stderr
+def test_native_sources_compile_for_win64(fmu_dir, tmp_path):
+    """Every native source, each model with its own model_info.h, by Debian's mingw-w64 cross
+    compiler with the same warnings-as-errors C99 flags."""
+    shared = {str(MODELS / "native_math.c"), str(MODELS / "pid_law.c")}
+    for name in sorted(MODELS_C):
+        folder = tmp_path / name
+        folder.mkdir()
+        with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
+            (folder / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml")))
+        own = [source for source in map(str, sources(name)) if source not in shared]
+        if name == "CrossCoupledController":
+            own += sorted(shared)       # the shared files once, with one model's headers
+        result = subprocess.run(["x86_64-w64-mingw32-gcc", *CFLAGS, "-c", "-I", str(folder),
+                                 "-I", str(ROOT / "fmi_export"), "-I", str(MODELS), *own],
+                                cwd=folder, capture_output=True, text=True)
+        assert result.returncode == 0, f"{name}: {result.stderr}"
