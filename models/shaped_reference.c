@@ -298,6 +298,10 @@ static void python_repr(double x, char *text, size_t size)
  * tests compare the design with scipy's. */
 int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, double gamma,
                   double rho, double x_f, double F_peak, double mass, double *alphas,
+                  double *coefficients, double *move_time);
+
+int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, double gamma,
+                  double rho, double x_f, double F_peak, double mass, double *alphas,
                   double *coefficients, double *move_time)
 {
     double band[MAX_FREQUENCIES], scratch[MAX_TERMS], factor, low, high;

@@ -159,7 +159,10 @@ def python_model(name: str):
 class Twins:
     """A native model and its Python model, driven alike; outputs compared at every point."""
 
-    def __init__(self, native, name: str, parameters: dict, start_time: float = 0.0):
+    def __init__(self, native, name: str, parameters: dict, start_time: float = 0.0,
+                 before_initialisation: bool = False):
+        """parameters are set in initialisation mode, each followed by a comparison (each set
+        re-derives), or with before_initialisation before it, as some hosts set start values."""
         self.c, self.py = native(name), python_model(name)
         self.outputs = [v.name for v in self.c.variables.values()
                         if v.causality == "output" and v.type == "Real"]
@@ -170,14 +173,19 @@ class Twins:
         self.worst = {name: 0.0 for name in self.outputs}
         self.c.setup(start_time)
         self.py.setup_experiment(start_time, None, None)
+        setters = {v.name: v.setter for v in self.py.vars.values()}
+        if before_initialisation:
+            for key, value in parameters.items():
+                self.c.set(**{key: value})
+                setters[key](value)
         assert self.c.enter() == 1, self.c.log()
         self.py.enter_initialization_mode()
         self.compare()
-        setters = {v.name: v.setter for v in self.py.vars.values()}
-        for key, value in parameters.items():   # in initialisation mode: each set re-derives
-            self.c.set(**{key: value})
-            setters[key](value)
-            self.compare()
+        if not before_initialisation:
+            for key, value in parameters.items():
+                self.c.set(**{key: value})
+                setters[key](value)
+                self.compare()
         assert self.c.exit() == 1, self.c.log()
         self.py.exit_initialization_mode()
 
@@ -247,7 +255,7 @@ def test_paper002_circle_loop_twins_agree(native):
     controller on both axes, run on the Python models; each native twin fed the same inputs."""
     ref = Twins(native, "ContourReference", {"path": 2})
     ctrl = Twins(native, "CrossCoupledController", {})
-    x, y = Twins(native, "ServoAxis", {}), Twins(native, "ServoAxis", AXIS_Y)
+    x, y = Twins(native, "ServoAxis", {}), Twins(native, "ServoAxis", AXIS_Y, before_initialisation=True)
     steps = math.ceil(2 * math.pi * 50.0 / 50.0 / H) + 100
     for k in range(steps):
         command = ref.compare()
@@ -269,7 +277,8 @@ def test_paper002_circle_loop_twins_agree(native):
     (3, {"length": 10.0, "feedrate": 6.0})])
 def test_contour_paths_twins_agree(native, path, parameters):
     """Every straight path over its whole length and past its end, from a start time of 0.5 s."""
-    ref = Twins(native, "ContourReference", {"path": path, **parameters}, start_time=0.5)
+    ref = Twins(native, "ContourReference", {"path": path, **parameters}, start_time=0.5,
+                before_initialisation=path == 3)
     for k in range(7000):
         ref.compare()
         ref.step(0.5 + k * H)
@@ -282,7 +291,7 @@ def test_contour_paths_twins_agree(native, path, parameters):
     ("ShapedReference", {"shaped": False, "x_f": 0.02, "F_peak": 0.5, "mass": 1.0}, -0.25)])
 def test_references_from_a_start_time_twins_agree(native, name, parameters, start_time):
     """A reference published from initialisation on at the start time, then at each step's end."""
-    ref = Twins(native, name, parameters, start_time=start_time)
+    ref = Twins(native, name, parameters, start_time=start_time, before_initialisation=True)
     for k in range(2000):
         ref.compare()
         ref.step(start_time + k * H)
