@@ -578,3 +578,21 @@ def test_native_sources_compile_for_win64(fmu_dir, tmp_path):
                                  "-I", str(ROOT / "fmi_export"), "-I", str(MODELS), *own],
                                 cwd=folder, capture_output=True, text=True)
         assert result.returncode == 0, f"{name}: {result.stderr}"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+@pytest.mark.parametrize("name", sorted(MODELS_C))
+def test_native_model_is_clean_under_valgrind(fmu_dir, tmp_path, name):
+    """A C host of the model alone (tests/native/drive_model.c): no invalid access, no leak."""
+    with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
+        (tmp_path / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml")))
+    program = tmp_path / "drive"
+    result = subprocess.run([shutil.which("gcc") or "cc", *CFLAGS, "-g", "-I", str(tmp_path),
+                             "-I", str(ROOT / "fmi_export"), "-I", str(MODELS), *map(str, sources(name)),
+                             str(STUB), str(ROOT / "tests" / "native" / "drive_model.c"), "-o", str(program), "-lm"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    run = subprocess.run(["valgrind", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=all",
+                          str(program)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
