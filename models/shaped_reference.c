@@ -126,8 +126,8 @@ typedef struct {
 static int shape_coefficients(const Design *d, double move_time, double *coefficients)
 {
     const int L = d->terms, n = d->frequencies;
-    double *tau, *w, *spectral_tau, *spectral_w, *matrix, *target, max_omega = 0.0;
-    double root_rho = sqrt(d->rho);
+    double *tau, *w, *spectral_tau, *spectral_w, *matrix, *target, *basis, *re, *im;
+    double max_omega = 0.0, root_rho = sqrt(d->rho);
     int nodes, spectral_nodes, rows, i, j, k, ok;
 
     nodes = half_interval_nodes(d->alphas[L - 1], &tau, &w);
@@ -137,7 +137,10 @@ static int shape_coefficients(const Design *d, double move_time, double *coeffic
         max_omega = fmax(max_omega, fabs(d->band[k] * move_time));
     spectral_nodes = half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), &spectral_tau, &spectral_w);
     rows = nodes + 2 * n;
-    matrix = malloc(((size_t)rows * (size_t)L + (size_t)rows) * sizeof *matrix);
+    /* the least-squares matrix and target, then the terms at the spectral nodes and one
+     * frequency's transforms (real, imaginary) */
+    matrix = malloc(((size_t)rows * (size_t)(L + 1) + (size_t)spectral_nodes * (size_t)L
+                     + 2 * (size_t)L) * sizeof *matrix);
     if (!spectral_nodes || !matrix) {
         free(tau);
         if (spectral_nodes)
@@ -146,24 +149,34 @@ static int shape_coefficients(const Design *d, double move_time, double *coeffic
         return 0;
     }
     target = matrix + (size_t)rows * (size_t)L;
+    basis = target + rows;
+    re = basis + (size_t)spectral_nodes * (size_t)L;
+    im = re + L;
     for (k = 0; k < nodes; k++) {
         double root_w = sqrt(w[k]);
         for (i = 0; i < L; i++)
             matrix[k * L + i] = root_w * term(d->alphas[i], tau[k], 0);
         target[k] = root_w * (tau[k] < 0.5 ? 1.0 : -1.0);
     }
-    /* Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, real and imaginary rows */
+    for (k = 0; k < spectral_nodes; k++)
+        for (i = 0; i < L; i++)
+            basis[k * L + i] = term(d->alphas[i], spectral_tau[k], 0);
+    /* Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, as (phase * w) @ basis */
     for (j = 0; j < n; j++) {
         double omega = d->band[j] * move_time, weight = root_rho * omega;
-        for (i = 0; i < L; i++) {
-            double re = 0.0, im = 0.0;
-            for (k = 0; k < spectral_nodes; k++) {
-                double basis = term(d->alphas[i], spectral_tau[k], 0), phase = omega * spectral_tau[k];
-                re += cos(phase) * spectral_w[k] * basis;
-                im += -sin(phase) * spectral_w[k] * basis;
+        for (i = 0; i < L; i++)
+            re[i] = im[i] = 0.0;
+        for (k = 0; k < spectral_nodes; k++) {
+            double phase = omega * spectral_tau[k];
+            double cosine = cos(phase) * spectral_w[k], sine = -sin(phase) * spectral_w[k];
+            for (i = 0; i < L; i++) {
+                re[i] += cosine * basis[k * L + i];
+                im[i] += sine * basis[k * L + i];
             }
-            matrix[(nodes + j) * L + i] = weight * re;
-            matrix[(nodes + n + j) * L + i] = weight * im;
+        }
+        for (i = 0; i < L; i++) {
+            matrix[(nodes + j) * L + i] = weight * re[i];
+            matrix[(nodes + n + j) * L + i] = weight * im[i];
         }
         target[nodes + j] = target[nodes + n + j] = 0.0;
     }
