@@ -256,6 +256,9 @@ def test_paper002_circle_loop_twins_agree(native):
     ref = Twins(native, "ContourReference", {"path": 2})
     ctrl = Twins(native, "CrossCoupledController", {})
     x, y = Twins(native, "ServoAxis", {}), Twins(native, "ServoAxis", AXIS_Y, before_initialisation=True)
+    # the uncoupled loop's axis PIDs (Table 3, initial gains; filtered D) on the same signals
+    pid_x = Twins(native, "PIDController", {"Kp": 140.0, "Ki": 0.1, "Kd": 0.1, "tau": 0.01})
+    pid_y = Twins(native, "PIDController", {"Kp": 130.0, "Ki": 0.1, "Kd": 0.1, "tau": 0.01})
     steps = math.ceil(2 * math.pi * 50.0 / 50.0 / H) + 100
     for k in range(steps):
         command = ref.compare()
@@ -265,10 +268,13 @@ def test_paper002_circle_loop_twins_agree(native):
         u = ctrl.compare()
         x.set_inputs(u=u["ux"])
         y.set_inputs(u=u["uy"])
-        for model in (ref, ctrl, x, y):
+        pid_x.set_inputs(r=command["xc"], y=xp)
+        pid_y.set_inputs(r=command["yc"], y=yp)
+        pid_x.compare(), pid_y.compare()
+        for model in (ref, ctrl, x, y, pid_x, pid_y):
             model.step(k * H)
     assert command["theta"] == pytest.approx(0.0, abs=1e-9) and command["xc"] == pytest.approx(0.0, abs=1e-9)
-    for model in (ref, ctrl, x, y):
+    for model in (ref, ctrl, x, y, pid_x, pid_y):
         model.assert_equal()
 
 
