@@ -250,16 +250,19 @@ def test_paper000_repetitive_loop_twins_agree_over_20_s(native):
 AXIS_Y = {"n": 488.3, "m": 534.5}
 
 
-def test_paper002_circle_loop_twins_agree(native):
-    """The true circle (R = 50 mm at 3 m/min, one lap, 6.28 s) through the cross-coupled
-    controller on both axes, run on the Python models; each native twin fed the same inputs."""
-    ref = Twins(native, "ContourReference", {"path": 2})
+@pytest.mark.parametrize("path, duration", [(2, 2 * math.pi), (0, 0.4),
+                                            pytest.param(1, 2 * math.pi, marks=pytest.mark.slow)])
+def test_paper002_contour_loop_twins_agree(native, path, duration):
+    """The true circle (R = 50 mm at 3 m/min, one lap, 6.28 s; eq. 9), the 45 deg tuning line
+    and the 1024-gon (eq. 8) through the cross-coupled controller on both axes, run on the
+    Python models; each native twin fed the same inputs."""
+    ref = Twins(native, "ContourReference", {"path": path})
     ctrl = Twins(native, "CrossCoupledController", {})
     x, y = Twins(native, "ServoAxis", {}), Twins(native, "ServoAxis", AXIS_Y, before_initialisation=True)
     # the uncoupled loop's axis PIDs (Table 3, initial gains; filtered D) on the same signals
     pid_x = Twins(native, "PIDController", {"Kp": 140.0, "Ki": 0.1, "Kd": 0.1, "tau": 0.01})
     pid_y = Twins(native, "PIDController", {"Kp": 130.0, "Ki": 0.1, "Kd": 0.1, "tau": 0.01})
-    steps = math.ceil(2 * math.pi * 50.0 / 50.0 / H) + 100
+    steps = math.ceil(duration / H) + 100
     for k in range(steps):
         command = ref.compare()
         xp, yp = x.compare()["p"], y.compare()["p"]
@@ -273,7 +276,8 @@ def test_paper002_circle_loop_twins_agree(native):
         pid_x.compare(), pid_y.compare()
         for model in (ref, ctrl, x, y, pid_x, pid_y):
             model.step(k * H)
-    assert command["theta"] == pytest.approx(0.0, abs=1e-9) and command["xc"] == pytest.approx(0.0, abs=1e-9)
+    if path != 0:     # back at the start after one lap
+        assert command["xc"] == pytest.approx(0.0, abs=1e-9) and command["yc"] == pytest.approx(0.0, abs=1e-9)
     for model in (ref, ctrl, x, y, pid_x, pid_y):
         model.assert_equal()
 
