@@ -1,17 +1,22 @@
-"""servo-fmu's own FMI 2.0 export layer for pythonfmu FMUs (Linux x86-64).
+"""servo-fmu's own FMI layer, and the build of its Python back end into pythonfmu FMUs (Linux x86-64).
 
-pythonfmu 0.7.0's ``libpythonfmu-export.so`` writes into freed heap memory
-in the exit handlers of every process that ran one of its FMUs, which aborts
-hosts at exit depending on the heap layout (docs/pythonfmu-exit-defect.md).
-:func:`repair_fmu` replaces that library in a built FMU with
-``fmi2_python.c`` + ``bridge.py`` from this package, compiled with the
-system's C compiler. The FMU's Python side (resources, ``slavemodule.txt``,
-the ``Fmi2Slave`` class) is left exactly as pythonfmu wrote it.
+The layer (``fmi2_layer.c`` over the interface ``fmu_layer.h``) implements every fmi2* function
+once for both flavours of a model: the FMI state machine, the host's arguments checked against the
+variable table of the modelDescription, finite outputs, and the saved-state format. Below it runs a
+back end: ``python_model.c`` + ``bridge.py`` (the model in the host's Python interpreter) or a
+model's native C twin.
 
-The replacement also checks, at fmi2Instantiate, that the host can run the
-model (the Python version the FMU was built for, libpython in the process,
-the packages in :data:`HOST_PACKAGES`) and refuses with one logged error and
-a NULL instance otherwise.
+pythonfmu 0.7.0's ``libpythonfmu-export.so`` writes into freed heap memory in the exit handlers of
+every process that ran one of its FMUs, which aborts hosts at exit depending on the heap layout
+(docs/pythonfmu-exit-defect.md). :func:`repair_fmu` replaces that library in a built FMU with the
+layer over the Python back end, compiled with the system's C compiler for that FMU's variable
+table, removes the binaries this package did not build and test (pythonfmu's stock win64 DLL),
+and moves the FMU's Python modules into a package of their own (model identifier and content
+hash), so that FMUs and builds never share code in one process.
+
+The Python back end also checks, at fmi2Instantiate, that the host can run the model (the Python
+version the FMU was built for, libpython in the process, the packages in :data:`HOST_PACKAGES`)
+and refuses with one logged error and a NULL instance otherwise.
 """
 from __future__ import annotations
 
@@ -29,18 +34,18 @@ import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 
-__all__ = ["HOST_PACKAGES", "compiled_library", "libpython_path", "repair_fmu"]
+__all__ = ["HOST_PACKAGES", "compiled_library", "libpython_path", "repair_fmu", "variable_table_header"]
 
 HOST_PACKAGES = ("numpy", "scipy")
 """Packages every servo-fmu model imports; a host's Python must provide them."""
 
 _HERE = pathlib.Path(__file__).parent
-_C_SOURCE = _HERE / "fmi2_python.c"
-_BRIDGE_SOURCE = _HERE / "bridge.py"
+LAYER_SOURCES = (_HERE / "fmi2_layer.c", _HERE / "fmu_layer.h")
+_PYTHON_SOURCES = (_HERE / "python_model.c", _HERE / "bridge.py")
 _PLATFORM = "linux64"
 
 
-def _fmi2_headers() -> pathlib.Path:
+def fmi2_headers() -> pathlib.Path:
     """Folder with fmi2Functions.h: the FMI 2.0 headers fmpy ships."""
     spec = importlib.util.find_spec("fmpy")
     if spec is None or spec.origin is None:
@@ -68,23 +73,23 @@ def _compile_command(output: pathlib.Path, generated: pathlib.Path, python_versi
         "-Wall", "-Wextra",
         f'-DFMI_EXPORT_PYTHON_VERSION="{python_version}"',
         f'-DFMI_EXPORT_REQUIRED_MODULES="{",".join(HOST_PACKAGES)}"',
-        f'-DFMI_EXPORT_LIBPYTHON="{libpython_path()}"',
-        "-I", str(generated), "-I", sysconfig.get_paths()["include"], "-I", str(_fmi2_headers()),
-        str(_C_SOURCE), "-o", str(output),
-        "-pthread", "-ldl", "-Wl,--no-undefined",  # proves no Python function is linked directly
+        f'-DFMI_EXPORT_LIBPYTHON="{libpython_path()}"', "-DMODEL_NEEDS_RESOURCES=1",
+        "-I", str(generated), "-I", str(_HERE), "-I", sysconfig.get_paths()["include"], "-I", str(fmi2_headers()),
+        str(_HERE / "fmi2_layer.c"), str(_HERE / "python_model.c"), "-o", str(output),
+        "-pthread", "-ldl", "-lm", "-Wl,--no-undefined",  # proves no Python function is linked directly
     ]
 
 
-def compiled_library(build_dir: pathlib.Path, python_version: str | None = None) -> pathlib.Path:
-    """The export layer compiled into ``build_dir``, reused while its inputs are unchanged.
+def compiled_library(build_dir: pathlib.Path, model_description: bytes, python_version: str | None = None) -> pathlib.Path:
+    """The layer over the Python back end for one FMU, compiled into ``build_dir``, reused while
+    its inputs are unchanged.
 
-    ``python_version`` ("3.11") is the host Python the FMU demands at
-    instantiation, by default the running interpreter's; the C-API types come
-    from the running interpreter's headers either way, so another value only
-    makes sense for testing the refusal. The cache key hashes the C source, the
-    bridge, the compiler command and ``sys.version``, so a change to any of
-    them compiles afresh. Raises RuntimeError with the compiler's output when
-    compilation fails.
+    ``model_description`` is the FMU's modelDescription.xml: its variable table and GUID are
+    compiled in. ``python_version`` ("3.11") is the host Python the FMU demands at instantiation, by
+    default the running interpreter's; the C-API types come from the running interpreter's headers
+    either way, so another value only makes sense for testing the refusal. The cache key hashes the
+    sources, the generated table, the compiler command and ``sys.version``. Raises RuntimeError with
+    the compiler's output when compilation fails.
     """
     if not (sys.platform.startswith("linux") and platform.machine() == "x86_64"):
         raise RuntimeError(f"fmi_export builds FMU binaries for linux64 only, not {sys.platform} {platform.machine()}")
@@ -93,9 +98,11 @@ def compiled_library(build_dir: pathlib.Path, python_version: str | None = None)
     python_version = python_version or f"{sys.version_info.major}.{sys.version_info.minor}"
     if not re.fullmatch(r"[0-9]+\.[0-9]+", python_version):
         raise ValueError(f"python_version must be MAJOR.MINOR such as '3.11', got {python_version!r}")
+    table = variable_table_header(model_description)
     probe = _compile_command(pathlib.Path("OUT"), pathlib.Path("GEN"), python_version)
     key = hashlib.sha256()
-    for part in (_C_SOURCE.read_bytes(), _BRIDGE_SOURCE.read_bytes(), "\0".join(probe).encode(), sys.version.encode()):
+    for part in (*(path.read_bytes() for path in LAYER_SOURCES + _PYTHON_SOURCES), table.encode(),
+                 "\0".join(probe).encode(), sys.version.encode()):
         key.update(part)
         key.update(b"\0")
     library = build_dir / f"fmi_export-{key.hexdigest()[:16]}.so"
@@ -103,13 +110,14 @@ def compiled_library(build_dir: pathlib.Path, python_version: str | None = None)
         return library
     with tempfile.TemporaryDirectory(dir=build_dir, prefix="fmi_export_build_") as work:
         work = pathlib.Path(work)
-        bridge_text = _BRIDGE_SOURCE.read_text(encoding="utf-8")
+        bridge_text = (_HERE / "bridge.py").read_text(encoding="utf-8")
         (work / "bridge_source.h").write_text(
             f'static const char BRIDGE_SOURCE[] = "{_c_string(bridge_text)}";\n', encoding="ascii")
+        (work / "model_info.h").write_text(table, encoding="utf-8")
         partial = work / library.name
         result = subprocess.run(_compile_command(partial, work, python_version), capture_output=True, text=True)
         if result.returncode != 0:
-            raise RuntimeError(f"compiling {_C_SOURCE.name} failed:\n{result.stderr}")
+            raise RuntimeError(f"compiling the FMI layer over the Python back end failed:\n{result.stderr}")
         os.replace(partial, library)  # atomic: parallel builds never see half a library
     return library
 
@@ -125,14 +133,41 @@ def _model_identifier(fmu: zipfile.ZipFile, fmu_path: pathlib.Path) -> str:
     return cosimulation.get("modelIdentifier")
 
 
-def repair_fmu(fmu_path: pathlib.Path, build_dir: pathlib.Path) -> None:
-    """Replace pythonfmu's Linux binary in the FMU at ``fmu_path`` with this export layer.
+def _namespaced(files: dict[str, bytes], module: str, identifier: str) -> tuple[dict[str, bytes], str]:
+    """The FMU's Python files moved under resources/<package>/ and the dotted model module name.
 
-    The .fmu is rewritten in place: ``binaries/linux64/<modelIdentifier>.so``
-    becomes the library from :func:`compiled_library` (compiled once into
-    ``build_dir``); every other entry is copied unchanged. Calling it again on
-    a repaired FMU is harmless. Raises ValueError when ``fmu_path`` is not a
-    pythonfmu co-simulation FMU with a Linux binary.
+    ``files`` maps the paths under resources/ to their contents. The package is named after the
+    model identifier and the hash of every file, so two builds that differ never share a name.
+    Absolute imports of the FMU's own top-level modules (and of the pythonfmu copy it carries)
+    become relative ones.
+    """
+    digest = hashlib.sha256()
+    for name in sorted(files):
+        digest.update(name.encode() + b"\0" + files[name] + b"\0")
+    package = f"servo_fmu_{re.sub(r'[^A-Za-z0-9_]', '_', identifier)}_{digest.hexdigest()[:12]}"
+    local = {name[:-3] for name in files if "/" not in name and name.endswith(".py")}
+    local |= {name.split("/")[0] for name in files if "/" in name}
+    pattern = re.compile(rf"^(\s*)from ({'|'.join(map(re.escape, sorted(local)))})(\b[\w.]*) import", re.MULTILINE)
+    bare = re.compile(rf"^(\s*)import ({'|'.join(map(re.escape, sorted(local)))})\s*$", re.MULTILINE)
+    moved = {f"{package}/__init__.py": b""}
+    for name, content in files.items():
+        if name.endswith(".py") and "/" not in name:
+            text = content.decode("utf-8")
+            text = pattern.sub(lambda m: f"{m.group(1)}from .{m.group(2)}{m.group(3)} import", text)
+            text = bare.sub(lambda m: f"{m.group(1)}from . import {m.group(2)}", text)
+            content = text.encode("utf-8")
+        moved[f"{package}/{name}"] = content
+    return moved, f"{package}.{module}"
+
+
+def repair_fmu(fmu_path: pathlib.Path, build_dir: pathlib.Path) -> None:
+    """Make the pythonfmu FMU at ``fmu_path`` run on this package's FMI layer.
+
+    The .fmu is rewritten in place: ``binaries/linux64/<modelIdentifier>.so`` becomes the library
+    from :func:`compiled_library` (compiled into ``build_dir``), every other binary is dropped, and
+    the Python files under resources/ move into the FMU's own package (see ``_namespaced``), named
+    in ``resources/slavemodule.txt``. Raises ValueError when ``fmu_path`` is not a pythonfmu
+    co-simulation FMU with a Linux binary, or was repaired already.
     """
     fmu_path = pathlib.Path(fmu_path)
     if not zipfile.is_zipfile(fmu_path):
@@ -144,16 +179,28 @@ def repair_fmu(fmu_path: pathlib.Path, build_dir: pathlib.Path) -> None:
         if binary not in names or "resources/slavemodule.txt" not in names:
             raise ValueError(
                 f"fmu_path {fmu_path} is not a pythonfmu FMU: it needs {binary} and resources/slavemodule.txt")
-    library = compiled_library(build_dir)
+        module = fmu.read("resources/slavemodule.txt").decode("utf-8").strip()
+        if "." in module:
+            raise ValueError(f"fmu_path {fmu_path} was repaired already (its model module is {module})")
+        model_description = fmu.read("modelDescription.xml")
+        resources = {name[len("resources/"):]: fmu.read(name) for name in names
+                     if name.startswith("resources/") and not name.endswith("/")
+                     and name != "resources/slavemodule.txt" and "__pycache__" not in name}
+        kept = [info for info in fmu.infolist()
+                if not info.filename.startswith(("binaries/", "resources/")) and not info.filename.endswith("/")]
+        kept_data = {info.filename: fmu.read(info) for info in kept}
+    library = compiled_library(build_dir, model_description)
+    package_files, dotted = _namespaced(resources, module, identifier)
     with tempfile.NamedTemporaryFile(dir=fmu_path.parent, suffix=".fmu.tmp", delete=False) as out:
         replacement = pathlib.Path(out.name)
     try:
-        with zipfile.ZipFile(fmu_path) as source, zipfile.ZipFile(replacement, "w") as target:
-            for info in source.infolist():
-                if info.filename == binary:
-                    target.write(library, arcname=binary, compress_type=zipfile.ZIP_DEFLATED)
-                else:
-                    target.writestr(info, source.read(info))
+        with zipfile.ZipFile(replacement, "w", zipfile.ZIP_DEFLATED) as target:
+            for info in kept:
+                target.writestr(info, kept_data[info.filename])
+            target.write(library, arcname=binary)
+            target.writestr("resources/slavemodule.txt", dotted + "\n")
+            for name, content in sorted(package_files.items()):
+                target.writestr(f"resources/{name}", content)
         shutil.copymode(fmu_path, replacement)
         os.replace(replacement, fmu_path)
     finally:

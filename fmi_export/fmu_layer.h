@@ -50,6 +50,9 @@ typedef struct Instance Instance;
 void layer_log(const Instance *instance, int status, const char *format, ...)
     __attribute__((format(printf, 3, 4)));
 
+/* The instance's name, as the host gave it. */
+const char *layer_instance_name(const Instance *instance);
+
 /* A growing byte buffer a back end writes its saved state into. */
 typedef struct {
     unsigned char *data;
@@ -60,14 +63,17 @@ typedef struct {
 int state_append(StateBuffer *buffer, const void *bytes, size_t size);
 
 /*
- * The back end. Every function returns 1 on success and 0 on failure, having logged why with
- * layer_log (status 3, fmi2Error; the layer adds the function's name). ``model`` is the pointer
- * model_instantiate returned.
+ * The back end. Every function returns 1 on success, 0 on an error and -1 when the instance
+ * cannot go on at all (fmi2Fatal), having logged why with layer_log (the layer names the FMI
+ * function). ``model`` is the pointer model_instantiate returned.
  *
  *   model_instantiate    make a model with every variable at its start value. resources: the
  *                        local path of the unpacked resources folder ("" when the host gave none
  *                        and MODEL_NEEDS_RESOURCES is 0).
  *   model_free           release it; never fails.
+ *   model_setup_experiment
+ *                        the experiment starts at start_time (s); called before initialisation or
+ *                        not at all (then it starts at 0).
  *   model_enter_initialization / model_exit_initialization
  *                        the FMI calls of those names: derive what the parameters imply (matrices,
  *                        delay lines); outputs must be readable from entering initialisation on.
@@ -84,6 +90,7 @@ int state_append(StateBuffer *buffer, const void *bytes, size_t size);
  */
 int model_instantiate(Instance *instance, const char *resources, void **model);
 void model_free(void *model);
+int model_setup_experiment(void *model, double start_time);
 int model_enter_initialization(void *model);
 int model_exit_initialization(void *model);
 int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[]);

@@ -8,10 +8,8 @@ stock XML lacks.
 """
 from __future__ import annotations
 
-import copy
 import functools
 import math
-import pickle
 from dataclasses import dataclass
 from typing import Optional, Tuple
 from xml.etree.ElementTree import Element, SubElement
@@ -153,24 +151,10 @@ class ServoSlave(Fmi2Slave):
     def prepare(self) -> None:
         """Derive internal data from the parameters once initialisation ends."""
 
-    # --- FMU state: the whole object, not only the registered variables ---------------------
-    # pythonfmu's default saves the registered variables only; delay lines, integrators, filter
-    # states and solved coefficients live in other attributes, so every attribute is saved.
+    # --- FMU state -----------------------------------------------------------------------------
+    # The FMI layer saves every attribute but these (fmi_export/bridge.py: save_state, load_state):
+    # delay lines, integrators, filter states and solved coefficients live in other attributes.
     _NOT_STATE = frozenset({"vars", "_declared", "log_queue"})
-
-    def _get_fmu_state(self):
-        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k not in self._NOT_STATE})
-
-    def _set_fmu_state(self, state):
-        self.__dict__.update(copy.deepcopy(state))
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(bytes(data))
 
     # --- modelDescription -------------------------------------------------------------------
     def to_xml(self, model_options=dict()) -> Element:

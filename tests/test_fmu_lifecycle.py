@@ -155,6 +155,7 @@ SIMULATE_THEN_WORK = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_simulate_fmu_then_more_work_exits_0_in_fresh_processes(fmu_dir, tmp_path):
     # Each run sees the FMU at a path of another length, from another working
     # directory, unpacked by fmpy under another TMPDIR: the heap layout, and so
@@ -210,6 +211,7 @@ FMPY_REFERENCE = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_c_host_matches_fmpy_and_exits_0(cases, c_host, tmp_path):
     outputs = tmp_path / "fmpy.json"
     reference = subprocess.run([sys.executable, "-c", FMPY_REFERENCE, str(outputs)],
@@ -282,7 +284,7 @@ PROBE_MODEL = textwrap.dedent('''
             self.fail_step = -1
             self.enabled = True
             self.label = "probe"
-            self.x = 0.0
+            self.x = 1.0  # 0 makes the output inverse fail
             self.steps = 0
             tunable = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable)
             self.register_variable(Real("gain", **tunable))
@@ -371,15 +373,26 @@ PROBE_HOST = textwrap.dedent("""
     fmu.setFMUstate(restored)
     out["state"] = [steps_after_restore, fmu.getInteger([vr["steps"]])[0]]
     fmu.freeFMUstate(saved); fmu.freeFMUstate(restored)
+    def fresh():  # each failure leaves the instance in the error state, where only reset helps
+        fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
     for k in range(3):
         fmu.doStep(k * 1e-3, 1e-3)
     out["failing_step"] = status_of(fmu.doStep, 3e-3, 1e-3)
+    out["after_error"] = status_of(fmu.doStep, 3e-3, 1e-3)
+    fresh()
     out["bad_reference"] = status_of(fmu.getReal, [999])
+    fresh()
     out["refused_set"] = status_of(fmu.setReal, [vr["checked"]], [-1.0])
+    fresh()
     fmu.setReal([vr["x"]], [0.0])
     out["failing_get"] = status_of(fmu.getReal, [vr["inverse"]])
     out["reset"] = status_of(fmu.reset)
+    fmu.enterInitializationMode()
     out["after_reset"] = [fmu.getInteger([vr["steps"]])[0], fmu.getString([vr["label"]])[0].decode()]
+    fmu.exitInitializationMode()
     fmu.setReal([vr["x"]], [1.0])
     out["after_reset_y"] = fmu.getReal([vr["y"]])[0]
     fmu.terminate()
@@ -428,7 +441,8 @@ def test_probe_values_of_every_type_round_trip(probe_run):
 
 def test_probe_log_messages_reach_the_fmi_logger(probe_run):
     warnings = [m for s, c, m in probe_run["log"] if s == 1 and c == "logStatusWarning"]
-    assert warnings == [f"python {sys.version.split()[0]} prefix {sys.prefix}"] * 2  # one per instance
+    # one per fmi2ExitInitializationMode: the first, three after resets, one after the last reset, one reloaded
+    assert warnings == [f"python {sys.version.split()[0]} prefix {sys.prefix}"] * 6
 
 
 def test_probe_fmu_state_restores_and_deserialises(probe_run):
@@ -440,7 +454,9 @@ def test_probe_python_exceptions_become_fmi2_error_with_the_traceback(probe_run)
     assert probe_run["bad_reference"] == 3
     errors = [m for s, c, m in probe_run["log"] if s == 3]
     assert any("RuntimeError: probe failure requested at step 3" in m and m.startswith("do_step:") for m in errors)
-    assert any("KeyError: 999" in m for m in errors)
+    assert any("fmi2GetReal: no variable of LifecycleProbe has value reference 999" in m for m in errors)
+    assert probe_run["after_error"] == 3
+    assert any("fmi2DoStep is not allowed in state error" in m for m in errors)
 
 
 def test_probe_getter_and_setter_exceptions_become_fmi2_error_with_the_message(probe_run):
@@ -508,7 +524,9 @@ def test_fmu_built_for_another_python_gets_one_clear_error(probe_fmu, tmp_path):
     unpacked = tmp_path / "unpacked"
     with zipfile.ZipFile(probe_fmu) as z:
         z.extractall(unpacked)
-    shutil.copy(fmi_export.compiled_library(tmp_path / "build", python_version="3.99"),
+    with zipfile.ZipFile(probe_fmu) as z:
+        model_description = z.read("modelDescription.xml")
+    shutil.copy(fmi_export.compiled_library(tmp_path / "build", model_description, python_version="3.99"),
                 unpacked / "binaries" / "linux64" / "LifecycleProbe.so")
     out = _run_probe("normal", str(probe_fmu), str(unpacked))
     assert out["instantiated"] is False

@@ -82,8 +82,9 @@ def test_a_fixed_parameter_cannot_change_after_initialisation(fmu_dir, tmp_path)
         m1 = next(v for v in description.modelVariables if v.name == "m1")
         with pytest.raises(Exception, match="fmi2SetReal failed"):
             fmu.setReal([m1.valueReference], [3.0])
+        with pytest.raises(Exception, match="fmi2Terminate failed"):  # the refusal put it in the error state
+            fmu.terminate()
     finally:
-        fmu.terminate()
         fmu.freeInstance()
 
 
