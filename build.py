@@ -27,22 +27,26 @@ NATIVE_BUILD = ROOT / "build" / "native"
 HASHES = FMUS / ".build-hashes.json"
 
 
+def _model_class(tree: ast.Module) -> str | None:
+    """The model class of a module: a ServoSlave subclass that declares its ``variables`` (a
+    base such as ClosedLoop declares none)."""
+    for node in tree.body:
+        if (isinstance(node, ast.ClassDef)
+                and any(getattr(base, "id", None) == "ServoSlave" for base in node.bases)
+                and any(isinstance(item, ast.Assign) and any(getattr(t, "id", None) == "variables"
+                                                             for t in item.targets) for item in node.body)):
+            return node.name
+    return None
+
+
 def model_scripts() -> list[Path]:
-    """The model files: those defining a class derived from ServoSlave."""
-    scripts = []
-    for path in sorted(MODELS.glob("*.py")):
-        tree = ast.parse(path.read_text(), filename=str(path))
-        if any(isinstance(node, ast.ClassDef)
-               and any(getattr(base, "id", None) == "ServoSlave" for base in node.bases)
-               for node in tree.body):
-            scripts.append(path)
-    return scripts
+    """The model files: those defining a model class (see _model_class)."""
+    return [path for path in sorted(MODELS.glob("*.py"))
+            if _model_class(ast.parse(path.read_text(), filename=str(path)))]
 
 
 def model_class_name(script: Path) -> str:
-    tree = ast.parse(script.read_text())
-    return next(node.name for node in tree.body if isinstance(node, ast.ClassDef)
-                and any(getattr(base, "id", None) == "ServoSlave" for base in node.bases))
+    return _model_class(ast.parse(script.read_text()))
 
 
 def local_imports(script: Path) -> list[Path]:

@@ -151,7 +151,7 @@ def flush_standard_streams():
 
 
 # --- saved states ------------------------------------------------------------------------------
-# A state is the slave's attributes (less the registered-variable objects and the log queue) as a
+# A state is the slave's attributes, each at its path ("_law/delay_line"), (less the registered-variable objects and the log queue) as a
 # tree: objects and dicts are inner nodes, everything else must be a leaf of plain data. Only
 # leaves are written; loading fills them into the slave's own objects after re-deriving them from
 # the saved parameters, so no object is ever created from the bytes.
@@ -242,7 +242,7 @@ def _flatten(obj, prefix, out):
         if not isinstance(name, str):
             raise StateError(f"{prefix}: a key {name!r} that is not text cannot be saved")
         value = obj[name] if isinstance(obj, dict) else getattr(obj, name)
-        path = f"{prefix}.{name}" if prefix else name
+        path = f"{prefix}/{name}" if prefix else name
         if _is_node(value):
             out[path] = {"node": "dict" if isinstance(value, dict) else type(value).__qualname__}
             _flatten(value, path, out)
@@ -273,7 +273,7 @@ def _parse_state(slave, data):
 
 def _target(slave, path):
     """The object holding ``path``'s last part, and that part."""
-    *parents, name = path.split(".")
+    *parents, name = path.split("/")
     obj = slave
     for part in parents:
         child = obj.get(part) if isinstance(obj, dict) else getattr(obj, part, None)
@@ -296,18 +296,18 @@ def load_state(slave, data):
     values = _parse_state(slave, data)
     restored = {}
     for path, item in values.items():
-        if not isinstance(path, str) or not all(re.fullmatch(r"[A-Za-z_]\w*", p) for p in path.split(".")):
+        if not isinstance(path, str) or not all(re.fullmatch(r"[A-Za-z_][\w.]*", p) for p in path.split("/")):
             raise StateError(f"{str(path)[:60]!r} is not an attribute path")
         is_node = isinstance(item, dict) and set(item) == {"node"}
         restored[path] = item if is_node else _from_leaf(item, path)
     backup = copy.deepcopy({name: getattr(slave, name) for name in _state_names(slave)})
     try:
         for path, value in restored.items():
-            if "." not in path and not (isinstance(value, dict) and set(value) == {"node"}):
+            if "/" not in path and not (isinstance(value, dict) and set(value) == {"node"}):
                 setattr(slave, path, value)
-        if any("." in path for path in restored) and callable(getattr(slave, "prepare", None)):
+        if any("/" in path for path in restored) and callable(getattr(slave, "prepare", None)):
             slave.prepare()
-        for path, value in sorted(restored.items(), key=lambda item: item[0].count(".")):
+        for path, value in sorted(restored.items(), key=lambda item: item[0].count("/")):
             obj, name = _target(slave, path)
             if isinstance(value, dict) and set(value) == {"node"}:
                 current = obj.get(name) if isinstance(obj, dict) else getattr(obj, name, None)
@@ -353,7 +353,7 @@ def _same(current, saved):
 def _remove_unsaved(obj, prefix, restored):
     names = list(obj) if isinstance(obj, dict) else _state_names(obj)
     for name in names:
-        path = f"{prefix}.{name}" if prefix else name
+        path = f"{prefix}/{name}" if prefix else name
         if path not in restored:
             if isinstance(obj, dict):
                 del obj[name]

@@ -17,8 +17,10 @@ def pytest_configure(config):
 
 @pytest.fixture(scope="session")
 def fmu_dir() -> Path:
-    """The fmus/ directory with every FMU built from models/ (built if anything changed)."""
+    """The fmus/ directory with every FMU built from models/ and the loop FMUs (built if anything
+    changed)."""
     import build
 
     build.build()
+    build.build_loops()
     return build.FMUS

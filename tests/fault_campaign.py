@@ -39,7 +39,7 @@ def run_probe(probe: dict) -> list[dict]:
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = fmi2CallbackLoggerTYPE(logger)
     addLoggerProxy(byref(callbacks))
-    description = read_model_description(probe["fmu"])
+    description = read_model_description(probe["unpacked"])  # the unpacked FMU is the one run
     fmu = FMU2Slave(guid=description.guid, unzipDirectory=probe["unpacked"],
                     modelIdentifier=description.coSimulation.modelIdentifier, instanceName="probe")
     fmu.instantiate(callbacks=callbacks)

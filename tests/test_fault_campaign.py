@@ -38,7 +38,8 @@ from fault_campaign import run_in_subprocess  # noqa: E402
 
 FULL = os.environ.get("FAULT_CAMPAIGN") == "full"
 FMUS = ["TwoMassPlant", "RepetitiveController", "LQController", "PeriodicReference", "ServoAxis",
-        "PIDController", "CrossCoupledController", "ContourReference", "ShapedReference"]
+        "PIDController", "CrossCoupledController", "ContourReference", "ShapedReference",
+        "RepetitiveLoop", "ShapedPIDLoop", "ContourLoop"]
 
 LIVE = {"instantiated", "initializationMode", "stepComplete", "stepFailed", "terminated", "error"}
 GETTABLE = {"initializationMode", "stepComplete", "stepFailed", "terminated", "error"}
@@ -53,8 +54,12 @@ NEXT = {"enter": "initializationMode", "exit": "stepComplete", "terminate": "ter
 @pytest.fixture(scope="module")
 def unpacked(fmu_dir, tmp_path_factory):
     root = tmp_path_factory.mktemp("campaign")
-    return {name: (str(fmu_dir / f"{name}.fmu"), str(extract(str(fmu_dir / f"{name}.fmu"), str(root / name))),
-                   read_model_description(str(fmu_dir / f"{name}.fmu")).modelVariables) for name in FMUS}
+    unpacked = {}
+    for name in FMUS:
+        folder = str(extract(str(fmu_dir / f"{name}.fmu"), str(root / name)))
+        variables = [(v.name, v.valueReference, v.type) for v in read_model_description(folder).modelVariables]
+        unpacked[name] = (str(fmu_dir / f"{name}.fmu"), folder, variables)
+    return unpacked
 
 
 NUMBERS = st.one_of(st.sampled_from([0.0, -0.0, 1e-3, -1e-3, 1.0, -1.0, 1e9, -1e9, 1e308, -1e308, 1e-308,
@@ -63,9 +68,8 @@ NUMBERS = st.one_of(st.sampled_from([0.0, -0.0, 1e-3, -1e-3, 1.0, -1.0, 1e9, -1e
 
 
 def calls_for(variables):
-    by_type = {t: [v.valueReference for v in variables if v.type == t] for t in ("Real", "Integer", "Boolean",
-                                                                                 "String")}
-    any_reference = st.one_of(st.sampled_from([v.valueReference for v in variables]),
+    by_type = {t: [vr for _, vr, kind in variables if kind == t] for t in ("Real", "Integer", "Boolean", "String")}
+    any_reference = st.one_of(st.sampled_from([vr for _, vr, _ in variables]),
                               st.integers(0, 2**32 - 1))
 
     def references(kind):
@@ -169,7 +173,7 @@ def test_hostile_call_sequences_get_fmi2_error_never_a_crash(unpacked, seed_call
 
 def _run(unpacked, name, calls):
     fmu, folder, variables = unpacked[name]
-    vr = {v.name: v.valueReference for v in variables}
+    vr = {name: reference for name, reference, _ in variables}
 
     def named(a):  # variable names in the calls stand for their value references
         return [named(x) for x in a] if isinstance(a, list) else vr[a] if isinstance(a, str) and a in vr else a

@@ -1,19 +1,14 @@
-"""The papers' main loops as single container FMUs (cosim.loop_fmus) for the fmpy command line.
+"""The papers' main loops as single FMUs (cosim.loop_fmus, models/closed_loop.py).
 
-Each loop FMU validates, runs in fmpy, and equals our ordered master sample for sample: the
-container passes its connections in the listed order after stepping every component, and they
-are listed in our evaluation order. Listed the other way round, the plants follow our Jacobi
-master instead: the one-step delay, measured below.
+Each loop FMU validates, runs in fmpy and equals our ordered master over the separate FMUs, sample
+for sample, at the 1 ms step and at a 10 ms communication step (ten internal steps per call); it
+saves and restores its whole state, and refuses what the FMI layer refuses of any FMU.
 
-The loop FMUs are built into a copy of the FMU folder, so fmus/ is left to build.py. They run
-in subprocesses (this file run as a script, writing an .npz): a container whose component fails
-in initialization mode can crash the process on the next instantiation.
+The loop FMUs are built into a copy of the FMU folder, so fmus/ is left to build.py.
 """
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -22,17 +17,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import read_csv, read_model_description, simulate_fmu
+from fmpy import extract, read_csv, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from cosim.loop_fmus import LOOP_FMU_FILES, LOOPS, build_loop_fmu, build_loop_fmus, with_fmu_dir
+from cosim.loop_fmus import LOOP_FMU_FILES, LOOPS, build_loop_fmus, with_fmu_dir
 from cosim.master import simulate
 
+sys.path.insert(0, str(Path(__file__).parent))
+from fault_campaign import run_in_subprocess  # noqa: E402
+
 TOLERANCE = 1e-12
-#: the stretch of each loop compared with the master: long enough for the Jacobi loop to drift
+#: the stretch of each loop compared with the master: long enough for a Jacobi loop to drift
 STOP_S = {"RepetitiveLoop": 2.0, "ShapedPIDLoop": 2.0, "ContourLoop": 1.0}
 BY_NAME = {loop.name: loop for loop in LOOPS}
-PYSRC = Path(__file__).resolve().parents[1] / "pysrc"
 
 
 def _copy_single_fmus(fmu_dir, target):
@@ -59,101 +57,96 @@ def master_runs(loop_dir):
                         for algorithm in ("ordered", "jacobi")} for loop in LOOPS}
 
 
-@pytest.fixture(scope="module")
-def container_runs(loop_dir, tmp_path_factory):
-    """fmpy's results (1 ms output) over STOP_S, by (loop name, "forward" or "backward"): each
-    loop FMU as built and with its connections listed backwards, each run in its own process,
-    two at a time; a run that did not finish is its failure message instead."""
-    directory = tmp_path_factory.mktemp("containers")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PYSRC), os.environ.get("PYTHONPATH", "")]))
-    fmus = {}
-    for loop in LOOPS:
-        fmus[loop.name, "forward"] = loop_dir / f"{loop.name}.fmu"
-        fmus[loop.name, "backward"] = build_loop_fmu(loop, loop_dir, directory / f"{loop.name}.backward.fmu",
-                                                     feedthrough_first=False)
-
-    def launch(key):
-        target = directory / f"{key[0]}.{key[1]}.npy"
-        done = subprocess.run([sys.executable, __file__, str(target), repr(STOP_S[key[0]]), str(fmus[key])],
-                              env=env, capture_output=True, text=True, timeout=600)
-        if not target.exists():  # judged by the results, not by the exit status
-            return key, f"exit status {done.returncode}\n{done.stderr[-3000:]}"
-        return key, np.load(target)
-
-    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
-        return dict(pool.map(launch, fmus))
-
-
-def _container_run(container_runs, name: str, which: str) -> np.ndarray:
-    result = container_runs[name, which]
-    if isinstance(result, str):
-        pytest.fail(f"fmpy did not finish the {which} run of {name}: {result}")
-    return result
-
-
-def _state_outputs(loop, fmu_dir) -> list[str]:
-    """The loop outputs that come from no feedthrough: plant states and references."""
-    system = with_fmu_dir(loop.system(), fmu_dir)
-    state = []
-    for output, source in loop.outputs.items():
-        component, _, variable = source.partition(".")
-        description = read_model_description(str(system.components[component].fmu))
-        unknown = next(u for u in description.outputs if u.variable.name == variable)
-        if unknown.dependencies == []:
-            state.append(output)
-    return state
-
-
-def _difference(result, master, loop, outputs=None) -> dict[str, float]:
+def _difference(result, master, loop) -> dict[str, float]:
     return {output: float(np.max(np.abs(result[output] - master[loop.outputs[output]])))
-            for output in (outputs or loop.outputs)}
+            for output in loop.outputs}
 
 
 @pytest.mark.parametrize("name", BY_NAME)
-def test_each_loop_fmu_is_valid(loop_dir, name):
-    assert validate_fmu(str(loop_dir / f"{name}.fmu")) == []
-    description = read_model_description(str(loop_dir / f"{name}.fmu"))
-    assert [v.name for v in description.modelVariables if v.causality == "output"] == \
-        list(BY_NAME[name].outputs)
+def test_each_loop_fmu_is_valid_and_carries_only_what_it_needs(loop_dir, name):
+    fmu = loop_dir / f"{name}.fmu"
+    assert validate_fmu(str(fmu)) == []
+    description = read_model_description(str(fmu))
+    assert [v.name for v in description.modelVariables if v.causality == "output"] == list(BY_NAME[name].outputs)
     assert float(description.defaultExperiment.stepSize) == 1e-3
+    assert description.coSimulation.canGetAndSetFMUstate and description.coSimulation.canSerializeFMUstate
+    assert description.modelExchange is None
+    with zipfile.ZipFile(fmu) as archive:
+        names = archive.namelist()
+    assert [n for n in names if n.startswith("binaries/")] == [f"binaries/linux64/{name}.so"]
+    assert all(n == "modelDescription.xml" or n.startswith(("binaries/", "resources/")) for n in names), names
+    # every parameter of every component, under its component's name
+    system = BY_NAME[name].system()
+    parameters = {v.name for v in description.modelVariables if v.causality == "parameter"}
+    for component, c in system.components.items():
+        component_md = read_model_description(str(loop_dir / Path(c.fmu).name))
+        for v in component_md.modelVariables:
+            if v.causality == "parameter":
+                assert f"{component}.{v.name}" in parameters
 
 
+@pytest.mark.parametrize("interval", [1e-3, 1e-2])
 @pytest.mark.parametrize("name", BY_NAME)
-def test_each_loop_fmu_equals_the_ordered_master(container_runs, master_runs, name):
+def test_each_loop_fmu_equals_the_ordered_master(loop_dir, master_runs, name, interval):
     loop = BY_NAME[name]
-    result = _container_run(container_runs, name, "forward")
+    result = simulate_fmu(str(loop_dir / f"{name}.fmu"), stop_time=STOP_S[name], output_interval=interval)
     ordered, jacobi = master_runs[name]["ordered"], master_runs[name]["jacobi"]
-    np.testing.assert_array_equal(result["time"], ordered.time)
+    every = round(interval / 1e-3)
+    np.testing.assert_allclose(result["time"], ordered.time[::every], rtol=0, atol=1e-12)
     for output in loop.outputs:
-        np.testing.assert_allclose(result[output], ordered[loop.outputs[output]], rtol=0, atol=TOLERANCE,
-                                   err_msg=output)
+        np.testing.assert_allclose(result[output], ordered[loop.outputs[output]][::every], rtol=0,
+                                   atol=TOLERANCE, err_msg=output)
     # and the ordered loop is not the Jacobi loop: the test could tell them apart
-    assert max(_difference(result, jacobi, loop).values()) > 1e-3
+    sampled = {output: result[output] for output in loop.outputs}
+    assert max(float(np.max(np.abs(sampled[o] - jacobi[loop.outputs[o]][::every]))) for o in loop.outputs) > 1e-3
 
 
-@pytest.mark.parametrize("name", BY_NAME)
-def test_connections_listed_backwards_delay_every_feedthrough_as_jacobi(loop_dir, container_runs,
-                                                                        master_runs, name):
-    """The container with its connections in reverse order: the plant states and references
-    equal our Jacobi master's; the recorded controller outputs do not, because fmpy reads them
-    after the container has set the new inputs, where our master recorded them before."""
-    loop = BY_NAME[name]
-    result = _container_run(container_runs, name, "backward")
-    state = _state_outputs(loop, loop_dir)
-    assert any(loop.outputs[o].startswith(("plant.", "x.", "y.")) for o in state)
-    ordered, jacobi = master_runs[name]["ordered"], master_runs[name]["jacobi"]
-    for output in state:
-        np.testing.assert_allclose(result[output], jacobi[loop.outputs[output]], rtol=0, atol=TOLERANCE,
-                                   err_msg=output)
-    delay = _difference(result, ordered, loop, state)
-    print(f"{name}: max |state difference| over {STOP_S[name]:g} s, Jacobi container vs ordered: "
-          + ", ".join(f"{output} {value:.4g}" for output, value in delay.items()))
-    assert max(delay.values()) > 1e-3
+@pytest.mark.parametrize("name", ["RepetitiveLoop", "ContourLoop"])
+def test_a_restored_loop_state_reproduces_the_run(loop_dir, tmp_path, name):
+    description = read_model_description(str(loop_dir / f"{name}.fmu"))
+    fmu = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(loop_dir / f"{name}.fmu"), str(tmp_path)),
+                    modelIdentifier=name, instanceName="loop")
+    outputs = [v.valueReference for v in description.modelVariables if v.causality == "output"]
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+
+        def run(k0, k1):
+            rows = []
+            for k in range(k0, k1):
+                fmu.doStep(k * 1e-2, 1e-2)
+                rows.append(fmu.getReal(outputs))
+            return np.array(rows)
+
+        run(0, 30)
+        saved = fmu.getFMUstate()
+        serialised = fmu.serializeFMUstate(saved)
+        first = run(30, 60)
+        fmu.setFMUstate(saved)
+        np.testing.assert_array_equal(run(30, 60), first)
+        fmu.setFMUstate(fmu.deSerializeFMUstate(serialised))
+        np.testing.assert_array_equal(run(30, 60), first)
+        fmu.freeFMUstate(saved)
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+
+
+@pytest.mark.parametrize("h, message", [(1e9, "is more than one step runs"), (1.5e-3, "not a whole multiple"),
+                                        (math.nan, "communicationStepSize = nan")])
+def test_a_loop_fmu_refuses_a_step_it_cannot_take_instead_of_hanging(loop_dir, tmp_path, h, message):
+    fmu = str(loop_dir / "RepetitiveLoop.fmu")
+    results = run_in_subprocess({"fmu": fmu, "unpacked": str(extract(fmu, str(tmp_path))),
+                                 "calls": [["setup", 0.0], ["enter"], ["exit"], ["step", 0.0, h, True]]})
+    assert results[-1]["status"] == 3
+    assert any(message in m for m in results[-1]["messages"]), results[-1]["messages"]
 
 
 def test_fmpy_command_line_runs_the_repetitive_loop(loop_dir, tmp_path):
-    """`python -m fmpy simulate fmus/RepetitiveLoop.fmu` over its DefaultExperiment (6 s, fmpy
-    records every 8 ms) exits 0 and gives the ordered master's r, x1 and e."""
+    """`python -m fmpy simulate fmus/RepetitiveLoop.fmu` over its DefaultExperiment (20 s, fmpy
+    records every 32 ms) exits 0 and gives the ordered master's outputs."""
     loop = BY_NAME["RepetitiveLoop"]
     csv = tmp_path / "result.csv"
     done = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(loop_dir / "RepetitiveLoop.fmu"),
@@ -173,7 +166,7 @@ def test_each_default_experiment_covers_the_papers_figure(loop_dir):
     from cosim.loops_contour import path_duration
     from cosim.loops_pid import move_time
 
-    covers = {"RepetitiveLoop": 3 * 2.0,  # three periods L: the first, and tracking from the second
+    covers = {"RepetitiveLoop": 10 * 2.0,  # the ten periods L of Fig. 4
               "ShapedPIDLoop": move_time() + WINDOW_S,  # the move and the residual-vibration window
               "ContourLoop": path_duration("polygon")}  # one revolution of the 1024-gon
     for loop in LOOPS:
@@ -193,14 +186,3 @@ def test_building_again_is_skipped_until_an_input_changes(fmu_dir, tmp_path):
         archive.comment = b"changed"
     build_loop_fmus(directory)
     assert all(path.stat().st_mtime_ns != built[path] for path in first)
-
-
-def _simulate(target: Path, stop_time: float, fmu: str) -> None:
-    """fmpy's result of the FMU over stop_time at a 1 ms output, saved to target (.npy)."""
-    partial = target.with_suffix(".partial.npy")
-    np.save(partial, simulate_fmu(fmu, stop_time=stop_time, output_interval=1e-3))
-    partial.rename(target)
-
-
-if __name__ == "__main__":
-    _simulate(Path(sys.argv[1]), float(sys.argv[2]), sys.argv[3])

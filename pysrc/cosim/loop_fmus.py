@@ -1,48 +1,32 @@
-"""The papers' main closed loops as single FMUs, so that the fmpy command line runs them:
+"""The papers' main closed loops as single FMUs, for the fmpy command line and for other tools:
 
-    fmpy simulate fmus/RepetitiveLoop.fmu --show-plot     # paper 000, Fig. 4
-    fmpy simulate fmus/ShapedPIDLoop.fmu --show-plot      # paper 001, Fig. 12
-    fmpy simulate fmus/ContourLoop.fmu --show-plot        # paper 002, Fig. 6
+    fmpy simulate fmus/RepetitiveLoop.fmu --output-file rc.csv     # paper 000, Fig. 4 (10 periods)
+    fmpy simulate fmus/ShapedPIDLoop.fmu --output-file pid.csv     # paper 001, Fig. 12
+    fmpy simulate fmus/ContourLoop.fmu --output-file ccc.csv       # paper 002, the circle
 
-Each is fmpy's container FMU (``fmpy.container_fmu``) holding the package's own FMUs, wired and
-parameterised as the Systems of ``loops``, ``loops_pid`` and ``loops_contour``; the parameter
-values a System sets become parameters of the container (``ctrl.Kp``, ``plant.m1``, ...), so
-``fmpy simulate fmus/ShapedPIDLoop.fmu --start-values ctrl.Kp 5`` changes them.
+Each is a model of its own (models/closed_loop.py) over the package's FMI layer, like every single
+FMU: it runs the component models of the System it packs (``loops``, ``loops_pid``,
+``loops_contour``) with the ordered master's schedule compiled in, so at any communication step a
+host chooses it equals ``simulate(..., algorithm="ordered")`` of the separate FMUs, sample for
+sample. Tools whose masters are Jacobi (most are) cannot run the separate FMUs of these loops
+without a one-step delay that makes paper 000's loop diverge; the loop FMU spares them that.
 
-How the container runs its components (fmpy 0.3.32, container 0.1.0; measured in
-tests/test_loop_fmus.py, the parallelDoStep abort by hand): at every fixed internal step (1 ms)
-it steps all components one after the other, then walks the connections in the order they are
-listed, each one a get from the source and a set on the destination; once more so in
-initialization mode. Its ``parallelDoStep`` is not implemented for FMI 2 components: fmi2DoStep
-panics ("not yet implemented") and aborts the process, so it stays off. The package's
-controllers compute a feedthrough output when it is read, from the inputs set just before, so
-connections listed in our master's ``evaluation_order`` make the container the same
-sample-for-sample loop as ``simulate(..., algorithm="ordered")``: no delay. Listed the other way
-round, every feedthrough output is read before its inputs are updated, and the plants follow
-``algorithm="jacobi"``.
+They replace fmpy's container FMUs, which aborted the host on a bad resource location, hung on a
+huge step, offered no FMU state and carried invalid XML; a loop FMU gets the layer's state
+machine, checks and saved states like any other FMU of the package.
 """
 from __future__ import annotations
 
 import hashlib
 import json
 import shutil
+import sys
 import tempfile
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import attrs
-import fmpy
-from fmpy import read_model_description
-from fmpy.container_fmu import __version__ as CONTAINER_VERSION
-from fmpy.container_fmu.cli import create_container_fmu
-from fmpy.container_fmu.config import Component as ContainerComponent
-from fmpy.container_fmu.config import Configuration, Connection
-from fmpy.model_description import (CoSimulation, DefaultExperiment, ModelDescription,
-                                    ModelVariable, Unknown)
-
-from .system import Component, Port, System, evaluation_order, resolved_connections
+from .system import Component, System, evaluation_order, resolved_connections
 
 PACKAGE = Path(__file__).resolve().parent
 HASHES_FILE = ".loop-hashes.json"
@@ -50,13 +34,14 @@ HASHES_FILE = ".loop-hashes.json"
 
 @dataclass(frozen=True)
 class LoopFMU:
-    """One loop FMU: its file stem, a one-line description, the System it packs (a function,
-    so the design it needs is computed only when the FMU is built), the outputs it exposes
-    (output name -> ``component.variable``) and its DefaultExperiment stop time (s).
+    """One loop FMU: its name (the model class and file stem), a one-line description, the System
+    it packs (a function, so the design it needs is computed only when the FMU is built), the
+    outputs it exposes (output name -> ``component.variable``) and its DefaultExperiment stop time
+    (s), the paper's figure.
 
     fmpy's CLI records every DefaultExperiment stepSize (1 ms), doubled until at most 1000
     samples, and stops at the last whole interval: each stop time is a whole number of those
-    intervals (8 ms for 6 and 6.4 s, 128 ms for 80 s) so the run ends at the stop time.
+    intervals (32 ms for 20 s, 8 ms for 6.4 s, 128 ms for 80 s) so the run ends at the stop time.
     """
 
     name: str
@@ -85,8 +70,8 @@ def _contour_loop() -> System:
 LOOPS: tuple[LoopFMU, ...] = (
     LoopFMU("RepetitiveLoop",
             "Paper 000, Fig. 4: periodic reference -> repetitive controller -> two-mass plant, "
-            "x1 fed back; three periods of L = 2 s",
-            _repetitive_loop, {"r": "ref.r", "x1": "plant.x1", "e": "ctrl.e"}, 6.0),
+            "x1 fed back; ten periods of L = 2 s",
+            _repetitive_loop, {"r": "ref.r", "x1": "plant.x1", "e": "ctrl.e", "u": "ctrl.u"}, 20.0),
     LoopFMU("ShapedPIDLoop",
             "Paper 001, Fig. 12: shaped reference -> root-locus PID with the force profile as "
             "feedforward -> benchmark two-mass plant; the 50.5 s move and 29.5 s after it",
@@ -96,7 +81,7 @@ LOOPS: tuple[LoopFMU, ...] = (
     LoopFMU("ContourLoop",
             "Paper 002, Fig. 6: R = 50 mm circle as a 1024-gon at 3 m/min -> cross-coupled "
             "controller (the paper's optimal gains) -> x and y axes; one revolution (6.28 s)",
-            _contour_loop, {"xp": "x.p", "yp": "y.p", "eps": "ctrl.eps"}, 6.4),
+            _contour_loop, {"xp": "x.p", "yp": "y.p", "eps": "ctrl.eps", "eps_exact": "ctrl.eps_exact"}, 6.4),
 )
 
 #: file names of the loop FMUs, for tools that treat fmus/ as the single-model FMUs only
@@ -110,111 +95,92 @@ def with_fmu_dir(system: System, fmu_dir: Path) -> System:
     return System(components, list(system.connections), system.step)
 
 
-def ordered_connections(system: System, feedthrough_first: bool = True) -> list[tuple[Port, Port]]:
-    """The connections (source, destination) in the order the container should pass them.
-
-    feedthrough_first: sorted by the source's place in ``evaluation_order``, so every
-    feedthrough output is read after the inputs it depends on were set (our ordered master);
-    False lists them the other way round (every output read before its inputs are updated,
-    our Jacobi master).
-    """
+def ordered_connections(system: System) -> list[tuple[str, str]]:
+    """The connections ("component.output", "component.input") in the order the ordered master
+    passes them: by the source's place in ``evaluation_order``, so every feedthrough output is
+    read after the inputs it depends on were set."""
     order = {port: i for i, port in enumerate(evaluation_order(system))}
-    return sorted(((src, dst) for dst, src in resolved_connections(system).items()),
-                  key=lambda pair: order[pair[0]], reverse=not feedthrough_first)
+    pairs = sorted(((src, dst) for dst, src in resolved_connections(system).items()), key=lambda p: order[p[0]])
+    return [(f"{src.component}.{src.variable}", f"{dst.component}.{dst.variable}") for src, dst in pairs]
 
 
-def _scalar(variable: ModelVariable, name: str, causality: str, start=None) -> ModelVariable:
-    """A container variable that mirrors a component variable (type, unit, description)."""
-    return ModelVariable(name=name, type=variable.type, causality=causality,
-                         variability="fixed" if causality == "parameter" else variable.variability,
-                         initial="exact" if causality == "parameter" else None,
-                         description=variable.description, unit=variable.unit,
-                         start=None if start is None else _literal(start))
+def _models():
+    """The source tree's build.py and fmi_export, and build.py's view of models/: model class
+    name -> its script."""
+    root = PACKAGE.parents[1]
+    sys.path.insert(0, str(root))
+    try:
+        import build
+        import fmi_export
+    finally:
+        sys.path.remove(str(root))
+    return build, fmi_export, {build.model_class_name(script): script for script in build.model_scripts()}
 
 
-def _float64(variable: ModelVariable) -> ModelVariable:
-    """The variable as the container's configuration must name its type: fmpy 0.3.32 writes a
-    connection's type as the component declares it, and the container reads "Real" (FMI 2)
-    as an unknown type; only Real variables are connected (``resolved_connections``)."""
-    return attrs.evolve(variable, type="Float64")
+def loop_module(loop: LoopFMU, scripts: dict[str, Path]) -> str:
+    """The Python source of the loop's model: a ClosedLoop subclass with its System compiled in."""
+    system = loop.system()
+    classes = {}
+    for name, component in system.components.items():
+        if component.rate != 1:
+            raise ValueError(f"loop {loop.name}: component {name} runs every {component.rate} steps; "
+                             "loop FMUs run every component at the internal step")
+        classes[name] = Path(component.fmu).stem
+        if classes[name] not in scripts:
+            raise ValueError(f"loop {loop.name}: component {name} is {classes[name]}, not a model of models/")
+    imports = sorted({(scripts[cls].stem, cls) for cls in classes.values()})
+    parameters = {name: dict(c.parameters) for name, c in system.components.items() if c.parameters}
+    return "\n".join([
+        f'"""{loop.name}: {loop.description}. Written by cosim.loop_fmus: do not edit."""',
+        "from closed_loop import ClosedLoop, loop_variables",
+        "from fmu_glue import experiment",
+        *(f"from {module} import {cls}" for module, cls in imports),
+        "",
+        "",
+        f"class {loop.name}(ClosedLoop):",
+        f"    description = {loop.description!r}",
+        f"    default_experiment = experiment(stop_time={loop.stop_time!r})",
+        f"    components = {{{', '.join(f'{n!r}: {c}' for n, c in classes.items())}}}",
+        f"    connections = {tuple(ordered_connections(system))!r}",
+        f"    outputs = {loop.outputs!r}",
+        f"    internal_step = {system.step!r}",
+        f"    variables = loop_variables(components, {parameters!r}, outputs)",
+        "",
+    ])
 
 
-def _literal(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
+def build_loop_fmu(loop: LoopFMU, output: Path, build_dir: Path) -> Path:
+    """Write the loop's FMU to output (its model built with pythonfmu on the package's FMI layer)."""
+    from fmpy.validation import validate_fmu
+    from pythonfmu import FmuBuilder
 
-
-def configuration(loop: LoopFMU, fmu_dir: Path, feedthrough_first: bool = True) -> Configuration:
-    """fmpy's container configuration for one loop over the FMUs in fmu_dir; feedthrough_first
-    as ``ordered_connections``."""
-    system = with_fmu_dir(loop.system(), fmu_dir)
-    descriptions = {name: read_model_description(str(c.fmu)) for name, c in system.components.items()}
-    variables = {name: {v.name: v for v in d.modelVariables} for name, d in descriptions.items()}
-    components = {name: ContainerComponent(name=name, filename=Path(c.fmu),
-                                           modelDescription=descriptions[name])
-                  for name, c in system.components.items()}
-
-    # the container answers value reference 0 with its time: the first variable
-    model_variables = [ModelVariable(name="time", type="Real", causality="independent",
-                                     variability="continuous", description="Simulation time")]
-    mappings = {}
-    outputs = []
-    for output, source in loop.outputs.items():
-        component, _, name = source.partition(".")
-        variable = _scalar(variables[component][name], output, "output")
-        model_variables.append(variable)
-        mappings[variable] = [(components[component], variables[component][name])]
-        outputs.append(variable)
-    for component, c in system.components.items():
-        for name, value in c.parameters.items():
-            variable = _scalar(variables[component][name], f"{component}.{name}", "parameter", value)
-            model_variables.append(variable)
-            mappings[variable] = [(components[component], variables[component][name])]
-
-    units = {}
-    for description in descriptions.values():
-        for unit in description.unitDefinitions:
-            units.setdefault(unit.name, unit)
-    used = {v.unit for v in model_variables if v.unit}
-    connections = [Connection(components[src.component], [_float64(variables[src.component][src.variable])],
-                              components[dst.component], [_float64(variables[dst.component][dst.variable])])
-                   for src, dst in ordered_connections(system, feedthrough_first)]
-    description = ModelDescription(
-        fmiVersion="2.0", modelName=loop.name, description=loop.description,
-        instantiationToken="{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"servo-fmu/{loop.name}")) + "}",
-        generationTool=f"servo-fmu cosim.loop_fmus (fmpy {fmpy.__version__} container FMU)",
-        unitDefinitions=[units[name] for name in sorted(used)],
-        defaultExperiment=DefaultExperiment(startTime="0.0", stopTime=repr(loop.stop_time),
-                                            stepSize=repr(system.step)),
-        coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=system.step,
-                                  needsExecutionTool=True),
-        modelVariables=model_variables,
-        outputs=[Unknown(variable=v, dependencies=[]) for v in outputs],  # the loop has no inputs
-        initialUnknowns=[Unknown(variable=v) for v in outputs])
-    return Configuration(parallelDoStep=False, modelDescription=description,
-                         components=list(components.values()), connections=connections,
-                         variableMappings=mappings)
-
-
-def build_loop_fmu(loop: LoopFMU, fmu_dir: Path, output: Path, feedthrough_first: bool = True) -> Path:
-    """Write the container FMU of one loop to output; feedthrough_first as ``ordered_connections``."""
-    config = configuration(loop, fmu_dir, feedthrough_first)
+    build, fmi_export, scripts = _models()
     with tempfile.TemporaryDirectory(prefix="loop_fmu_") as work:
-        unzipdir = Path(work) / "container"
-        unzipdir.mkdir()
-        staged = Path(work) / "Container.fmu"
-        create_container_fmu(config, unzipdir, staged)
-        shutil.move(str(staged), str(output))
+        script = Path(work) / f"{loop.name}.py"
+        script.write_text(loop_module(loop, scripts))
+        project = sorted(set(build.local_imports(script)))
+        sys.path.insert(0, str(build.MODELS))
+        try:
+            fmu = FmuBuilder.build_FMU(script, dest=work, project_files=project, needsExecutionTool="true",
+                                       canGetAndSetFMUstate="true", canSerializeFMUstate="true")
+        finally:
+            sys.path.remove(str(build.MODELS))
+        fmi_export.repair_fmu(fmu, build_dir)
+        problems = validate_fmu(str(fmu))
+        if problems:
+            raise RuntimeError(f"{loop.name}.fmu is not valid:\n  " + "\n  ".join(problems))
+        shutil.move(str(fmu), str(output))
     return output
 
 
 def _input_hash(fmu_dir: Path) -> str:
-    """Everything the loop FMUs are made of: the single FMUs, the package's source (the loop
-    wiring, parameters and designs) and the fmpy container version."""
-    digest = hashlib.sha256(f"fmpy {fmpy.__version__}, container {CONTAINER_VERSION}".encode())
-    for source in sorted(PACKAGE.rglob("*.py")):
-        digest.update(source.relative_to(PACKAGE).as_posix().encode())
+    """Everything the loop FMUs are made of: the single FMUs (their models and the FMI layer), the
+    models' sources (closed_loop.py among them) and the package's source (the loop wiring,
+    parameters and designs)."""
+    digest = hashlib.sha256()
+    models = PACKAGE.parents[1] / "models"
+    for source in sorted(PACKAGE.rglob("*.py")) + sorted(models.glob("*.py")):
+        digest.update(source.name.encode())
         digest.update(source.read_bytes())
     for fmu in sorted(Path(fmu_dir).glob("*.fmu")):
         if fmu.name not in LOOP_FMU_FILES:
@@ -223,13 +189,14 @@ def _input_hash(fmu_dir: Path) -> str:
     return digest.hexdigest()
 
 
-def build_loop_fmus(fmu_dir: Path) -> list[Path]:
-    """Build fmu_dir/<Loop>.fmu for every loop of LOOPS from the single FMUs in fmu_dir.
+def build_loop_fmus(fmu_dir: Path, build_dir: Path | None = None) -> list[Path]:
+    """Build fmu_dir/<Loop>.fmu for every loop of LOOPS.
 
     A loop FMU is rebuilt only when the hash of its inputs (recorded in fmu_dir/.loop-hashes.json)
     changed, so calling this again after ``build.py`` is cheap. Returns the loop FMU paths.
     """
     fmu_dir = Path(fmu_dir)
+    build_dir = Path(build_dir) if build_dir else PACKAGE.parents[1] / "build" / "native"
     record = fmu_dir / HASHES_FILE
     hashes = json.loads(record.read_text()) if record.exists() else {}
     digest = _input_hash(fmu_dir)
@@ -238,7 +205,7 @@ def build_loop_fmus(fmu_dir: Path) -> list[Path]:
         target = fmu_dir / f"{loop.name}.fmu"
         if not target.exists() or hashes.get(loop.name) != digest:
             print(f"building {target}")
-            build_loop_fmu(loop, fmu_dir, target)
+            build_loop_fmu(loop, target, build_dir)
             hashes[loop.name] = digest
             record.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
         built.append(target)
