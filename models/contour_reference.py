@@ -126,7 +126,8 @@ class ContourReference(ServoSlave):
             0.0, exclusive_minimum=True),
         Var("radius", "parameter", 50.0, "mm", "Radius of the circle (paths 1, 2)",
             0.0, exclusive_minimum=True),
-        Var("sides", "parameter", 1024, "", "Sides of the polygon (path 1)", 3, 100_000_000),
+        Var("sides", "parameter", 1024, "", "Sides of the polygon (path 1); its vertices are kept in memory",
+            3, 1_000_000),
     )
 
     _start_time = 0.0
