@@ -22,14 +22,16 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <dirent.h>
 
 #include "fmi2Functions.h"
 #include "model_info.h"
 
 #ifndef MODEL_NEEDS_RESOURCES
-#define MODEL_NEEDS_RESOURCES 0
+#define MODEL_NEEDS_RESOURCES 0 /* a native model loads no file: any resource location will do */
+#endif
+#if MODEL_NEEDS_RESOURCES
+#include <dirent.h>
+#include <sys/stat.h>
 #endif
 
 typedef enum {
@@ -152,8 +154,7 @@ void layer_log(const Instance *inst, int status, const char *format, ...)
 }
 
 /* Logs an error or a fatal failure and moves the instance into the matching state. */
-static fmi2Status fail(Instance *inst, fmi2Status status, const char *format, ...)
-    __attribute__((format(printf, 3, 4)));
+static fmi2Status fail(Instance *inst, fmi2Status status, const char *format, ...) LAYER_PRINTF(3, 4);
 
 static fmi2Status fail(Instance *inst, fmi2Status status, const char *format, ...)
 {
@@ -547,8 +548,8 @@ static char *resources_folder(const char *location, char *problem, size_t size)
         return NULL;
     }
     char *path = local_path(location, problem, size);
+#if MODEL_NEEDS_RESOURCES
     if (path == NULL) return NULL;
-    if (!MODEL_NEEDS_RESOURCES) return path;
     struct stat info;
     DIR *folder = stat(path, &info) == 0 && S_ISDIR(info.st_mode) ? opendir(path) : NULL;
     if (folder == NULL) {
@@ -558,6 +559,9 @@ static char *resources_folder(const char *location, char *problem, size_t size)
     }
     closedir(folder);
     return path;
+#else
+    return path != NULL ? path : copy_string(""); /* a location it cannot read costs a native model nothing */
+#endif
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,

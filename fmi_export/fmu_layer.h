@@ -47,8 +47,12 @@ typedef struct Instance Instance;
 
 /* Log through the host's logger: status is an fmi2Status (0 OK, 1 warning, 2 discard, 3 error,
  * 4 fatal); OK messages reach the host only when debug logging is on. printf-style. */
-void layer_log(const Instance *instance, int status, const char *format, ...)
-    __attribute__((format(printf, 3, 4)));
+#if defined(__GNUC__)
+#define LAYER_PRINTF(format_index, first_argument) __attribute__((format(printf, format_index, first_argument)))
+#else
+#define LAYER_PRINTF(format_index, first_argument)
+#endif
+void layer_log(const Instance *instance, int status, const char *format, ...) LAYER_PRINTF(3, 4);
 
 /* The instance's name, as the host gave it. */
 const char *layer_instance_name(const Instance *instance);
