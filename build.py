@@ -25,6 +25,8 @@ MODELS = ROOT / "models"
 FMUS = ROOT / "fmus"
 NATIVE_BUILD = ROOT / "build" / "native"
 HASHES = FMUS / ".build-hashes.json"
+NATIVE_FMUS = FMUS / "native"
+NATIVE_HASHES = NATIVE_FMUS / ".build-hashes.json"
 
 
 def _model_class(tree: ast.Module) -> str | None:
@@ -130,8 +132,49 @@ def build(force: bool = False) -> list[Path]:
     return fmus
 
 
+def build_native(force: bool = False) -> list[Path]:
+    """The native FMU of every model with a C twin beside it (models/<model>.c), in fmus/native/:
+    linux64, and win64 where Debian's mingw-w64 cross compiler is installed."""
+    from fmi_export import native
+
+    platforms = ("linux64", "win64") if native.windows_compiler() else ("linux64",)
+    if len(platforms) == 1:
+        print(f"build.py: no {native.WINDOWS_COMPILER}: the native FMUs get linux64 binaries only "
+              "(apt-get install mingw-w64 for win64)")
+    NATIVE_FMUS.mkdir(parents=True, exist_ok=True)
+    hashes = json.loads(NATIVE_HASHES.read_text()) if NATIVE_HASHES.exists() else {}
+    fmus = []
+    for script in model_scripts():
+        twin = script.with_suffix(".c")
+        if not twin.exists():
+            continue
+        name = model_class_name(script)
+        python_fmu, target = FMUS / f"{name}.fmu", NATIVE_FMUS / f"{name}.fmu"
+        digest = hashlib.sha256(" ".join(platforms).encode())
+        for path in [Path(__file__), python_fmu, *native.model_sources(twin), *sorted((ROOT / "fmi_export").glob("*"))]:
+            if path.is_file():
+                digest.update(path.name.encode() + path.read_bytes())
+        if force or not target.exists() or hashes.get(name) != digest.hexdigest():
+            print(f"building {target.relative_to(ROOT)}")
+            native.build_native_fmu(python_fmu, twin, target, platforms)
+            problems = _validate(target)
+            if problems:
+                target.unlink()
+                raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
+            hashes[name] = digest.hexdigest()
+            NATIVE_HASHES.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
+        fmus.append(target)
+    return fmus
+
+
+def _validate(fmu: Path) -> list[str]:
+    from fmpy.validation import validate_fmu
+
+    return validate_fmu(str(fmu))
+
+
 def build_loops() -> list[Path]:
-    """The papers' closed loops as fmpy container FMUs (fmus/<Loop>.fmu), from the single FMUs."""
+    """The papers' closed loops as loop FMUs (fmus/<Loop>.fmu) on the models of the single FMUs."""
     sys.path.insert(0, str(ROOT / "pysrc"))
     try:
         from cosim.loop_fmus import build_loop_fmus
@@ -144,8 +187,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--force", action="store_true", help="rebuild every FMU")
     args = parser.parse_args()
-    fmus = build(force=args.force) + build_loops()
-    print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/")
+    fmus = build(force=args.force) + build_loops() + build_native(force=args.force)
+    print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/ (native ones in "
+          f"{NATIVE_FMUS.relative_to(ROOT)}/)")
 
 
 if __name__ == "__main__":

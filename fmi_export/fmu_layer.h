@@ -47,7 +47,9 @@ typedef struct Instance Instance;
 
 /* Log through the host's logger: status is an fmi2Status (0 OK, 1 warning, 2 discard, 3 error,
  * 4 fatal); OK messages reach the host only when debug logging is on. printf-style. */
-#if defined(__GNUC__)
+#if defined(__MINGW32__) /* C99 formats, as __USE_MINGW_ANSI_STDIO gives them */
+#define LAYER_PRINTF(format_index, first_argument) __attribute__((format(gnu_printf, format_index, first_argument)))
+#elif defined(__GNUC__)
 #define LAYER_PRINTF(format_index, first_argument) __attribute__((format(printf, format_index, first_argument)))
 #else
 #define LAYER_PRINTF(format_index, first_argument)
