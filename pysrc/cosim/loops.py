@@ -5,21 +5,21 @@ reference stay as they are.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+from . import fmu_folder
 from .system import Component, System
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def fmu_dir() -> Path:
-    """Where the built FMUs are: $COSIM_FMU_DIR, else fmus/ of the source tree."""
-    return Path(os.environ.get("COSIM_FMU_DIR", ROOT / "fmus"))
+    """Where the built FMUs are: $COSIM_FMU_DIR, else the package's own FMUs, else fmus/ of the
+    source tree (``cosim.fmu_folder`` says why in that order)."""
+    return fmu_folder.fmu_dir()
 
 
 def fmu(name: str) -> Path:
-    return fmu_dir() / f"{name}.fmu"
+    """The path of the FMU ``name`` (``TwoMassPlant``) in ``fmu_dir()``."""
+    return fmu_folder.fmu(name)
 
 
 _STATE = ("x1", "v1", "x2", "v2")

@@ -1,0 +1,80 @@
+"""Where ``cosim`` finds the built FMUs, without importing anything heavy.
+
+The folder, first match wins:
+
+1. ``$COSIM_FMU_DIR``, when set (it must not be empty): your own build, anywhere;
+2. the FMUs installed with the package (``cosim/fmus/`` inside the wheel), when it has any;
+3. ``fmus/`` of the source tree the package runs from (``pip install -e .`` or
+   ``PYTHONPATH=pysrc``), where ``python build.py`` and ``cosim build`` write.
+
+When none holds an FMU, ``fmu_dir()`` still answers (3, or 2 outside a source tree) so that a
+missing file can be named; ``missing_fmus_message()`` says what was looked at and what to do.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+ENVIRONMENT_VARIABLE = "COSIM_FMU_DIR"
+PACKAGE_FMUS = Path(__file__).resolve().parent / "fmus"
+_SOURCE_ROOT = Path(__file__).resolve().parents[2]
+
+
+class FmuFolderError(ValueError):
+    """$COSIM_FMU_DIR is set to something that cannot be a folder."""
+
+
+def source_tree() -> Path | None:
+    """The servo-fmu source tree this package runs from (the folder of build.py), or None for an
+    installed package."""
+    if (_SOURCE_ROOT / "build.py").is_file() and (_SOURCE_ROOT / "models").is_dir():
+        return _SOURCE_ROOT
+    return None
+
+
+def _has_fmus(folder: Path) -> bool:
+    return folder.is_dir() and any(folder.glob("*.fmu"))
+
+
+def fmu_dir() -> Path:
+    """The folder of the built FMUs (see the module docstring for the order)."""
+    if ENVIRONMENT_VARIABLE in os.environ:
+        value = os.environ[ENVIRONMENT_VARIABLE]
+        if not value.strip():
+            # an empty value would silently mean the current folder
+            raise FmuFolderError(f"{ENVIRONMENT_VARIABLE} is set but empty; set it to the folder "
+                                 f"of your FMUs or unset it")
+        return Path(value).expanduser()
+    if _has_fmus(PACKAGE_FMUS):
+        return PACKAGE_FMUS
+    tree = source_tree()
+    return tree / "fmus" if tree is not None else PACKAGE_FMUS
+
+
+def fmu(name: str) -> Path:
+    """The path of the FMU ``name`` (a model identifier such as ``TwoMassPlant``)."""
+    return fmu_dir() / f"{name}.fmu"
+
+
+def available_fmus() -> list[str]:
+    """The names of the FMUs in ``fmu_dir()``, sorted."""
+    folder = fmu_dir()
+    return sorted(path.stem for path in folder.glob("*.fmu")) if folder.is_dir() else []
+
+
+def missing_fmus_message() -> str | None:
+    """None when ``fmu_dir()`` holds FMUs, else one line saying where cosim looked and what to do."""
+    try:
+        folder = fmu_dir()
+    except FmuFolderError as error:
+        return str(error)
+    if _has_fmus(folder):
+        return None
+    if ENVIRONMENT_VARIABLE in os.environ:
+        return (f"no FMUs in {folder} ({ENVIRONMENT_VARIABLE}); build them there or unset "
+                f"{ENVIRONMENT_VARIABLE} to use the package's own")
+    if source_tree() is not None:
+        return f"no FMUs in {folder}; run `cosim build` (or `python build.py`) in {source_tree()}"
+    return (f"this installation of cosim carries no FMUs ({PACKAGE_FMUS} is empty) and runs from "
+            f"no source tree; reinstall from a wheel built after `python build.py`, or set "
+            f"{ENVIRONMENT_VARIABLE} to a folder of built FMUs")
