@@ -6,13 +6,15 @@ import argparse
 import itertools
 import json
 import math
+import socket
 
 import numpy as np
 import pytest
 from dask.distributed import Client, LocalCluster
 
 from cosim import sweep
-from cosim.sweep import EXPERIMENTS, SweepPlan, claim_share, read_records, run_sweep, summary_rows
+from cosim.sweep import (EXPERIMENTS, MAX_SAMPLES, SweepInputError, SweepPlan, claim_share,
+                         read_records, run_sweep, summary_rows)
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +56,16 @@ def test_grid_takes_every_combination_of_the_levels():
     ({"experiment": "nope", "samples": 3}, "experiment"),
     ({"experiment": "rc"}, "exactly one"),
     ({"experiment": "rc", "samples": 3, "levels": 2}, "exactly one"),
-    ({"experiment": "rc", "samples": 0}, "samples"),
+    ({"experiment": "rc", "samples": 0}, "samples = 0; allowed: an integer 1 ... 100000"),
+    ({"experiment": "rc", "samples": MAX_SAMPLES + 1}, "samples = 100001; allowed"),
+    ({"experiment": "rc", "samples": True}, "samples = True"),
     ({"experiment": "rc", "levels": 1}, "levels"),
+    ({"experiment": "rc", "levels": 11}, "a grid of 11 levels over 5 parameters is 161051 samples"),
     ({"experiment": "rc", "samples": 3, "seed": -1}, "seed"),
+    ({"experiment": "rc", "samples": 3, "seed": 2**64}, "seed = 18446744073709551616; allowed"),
     ({"experiment": "rc", "samples": 3, "spread": {"x.n": 0.1}}, "plant.m1"),
-    ({"experiment": "rc", "samples": 3, "spread": {"plant.m1": 0.0}}, "(0, inf)"),
+    ({"experiment": "rc", "samples": 3, "spread": {"plant.m1": 0.0}}, "(0, 10]"),
+    ({"experiment": "rc", "samples": 3, "spread": {"plant.m1": float("inf")}}, "(0, 10]"),
 ])
 def test_bad_plans_are_refused(arguments, word):
     with pytest.raises(ValueError, match=word.replace("(", r"\(").replace(")", r"\)")):
@@ -184,3 +191,94 @@ def test_the_command_writes_the_report(tmp_path, scheduler):
     assert rows["sweep.rc.samples"]["ours"] == 2 and rows["sweep.rc.ok"]["ours"] == 2
     assert (out / sweep.HISTOGRAM_FILE).stat().st_size > 10_000
     assert sweep.run_sweep_command(parser.parse_args(arguments[:4] + ["--grid", "2"])) == 2
+
+
+# --- the results file is untrusted data -------------------------------------------------------
+
+def _results_file(path, plan, records):
+    path.write_text("".join(json.dumps(line) + "\n" for line in [{"sweep": plan.header()}, *records]))
+    return path
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda r: r.pop("index"), "line 3, field index: missing; a record has the fields index, status"),
+    (lambda r: r.update(index="1"), "line 3, field index: '1'; allowed: an integer 0 ... 99999"),
+    (lambda r: r.update(index=-1), "line 3, field index: -1; allowed"),
+    (lambda r: r.update(index=0, parameters=SweepPlan("rc", samples=3).values(0)),
+     "line 3, field index: sample 0 is already on line 2"),
+    (lambda r: r.update(status="done"), "line 3, field status: 'done'; allowed: one of ok, diverged, failed"),
+    (lambda r: r.update(extra=1), "line 3, field 'extra': not a field of a record"),
+    (lambda r: r["parameters"].update({"plant.m1": 2.0}), "line 3, field parameters.plant.m1: 2.0; sample 1 of this sweep has"),
+    (lambda r: r["metrics"].update({"rms_error.period10": "small"}), "line 3, field metrics.rms_error.period10: 'small'; allowed: a finite number"),
+    (lambda r: r["metrics"].pop("rms_error.period10"), "line 3, field metrics: "),
+    (lambda r: r.update(status="failed"), "line 3, field metrics: "),
+    (lambda r: r.update(wall_s=-1.0), "line 3, field wall_s: -1.0; allowed: a number of seconds >= 0, or null"),
+    (lambda r: r.update(error="why"), "line 3, field error: 'why'; a finished sample has none"),
+])
+def test_a_bad_record_is_refused_naming_the_file_line_and_field(tmp_path, change, message):
+    plan = SweepPlan("rc", samples=3)
+    records = [_record(0, "ok"), _record(1, "ok")]
+    change(records[1])
+    path = _results_file(tmp_path / "samples.jsonl", plan, records)
+    with pytest.raises(SweepInputError) as refused:
+        read_records(path, plan)
+    assert str(refused.value).startswith(f"{path}, line 3")
+    assert message in str(refused.value)
+
+
+@pytest.mark.parametrize("line, message", [
+    (b'{"index": NaN}', "line 2: not a JSON record (NaN is not a JSON number)"),
+    (b'{"index": 0, "index": 1}', "line 2: not a JSON record (the key 'index' is given twice)"),
+    (b"[" * 100_000, "line 2: longer than 65536 bytes"),
+    (b"[" * 50_000, "line 2: not a JSON record (nested too deeply)"),
+    (b'"\xff\xfe"', "line 2: not a JSON record ("),
+    (b"\xff\xfe", "line 2: not a JSON record ('utf-8' codec can't decode"),
+    (b"[1, 2]", "line 2: a record is a JSON object, not [1, 2]"),
+    (b"", "line 2: not a JSON record (Expecting value"),
+])
+def test_a_line_that_is_not_a_record_is_refused(tmp_path, line, message):
+    plan = SweepPlan("rc", samples=3)
+    path = tmp_path / "samples.jsonl"
+    path.write_bytes(json.dumps({"sweep": plan.header()}).encode() + b"\n" + line + b"\n")
+    with pytest.raises(SweepInputError, match="^" + str(path).replace(".", r"\.")) as refused:
+        read_records(path, plan)
+    assert message in str(refused.value)
+
+
+def test_a_header_that_is_not_a_sweep_header_is_refused(tmp_path):
+    path = tmp_path / "samples.jsonl"
+    path.write_text('["sweep"]\n')
+    with pytest.raises(SweepInputError, match="line 1: not the header of a sweep results file"):
+        read_records(path, SweepPlan("rc", samples=3))
+
+
+def test_a_bad_results_file_stops_the_command_before_any_work(fmu_dir, tmp_path, capsys):
+    from cosim.cli import main
+
+    plan = SweepPlan("rc", samples=3)
+    record = _record(0, "ok")
+    record.pop("index")  # issue 11: a record without index was a KeyError traceback
+    path = _results_file(tmp_path / "samples.jsonl", plan, [record])
+    before = path.read_bytes()
+    status = main(["sweep", "rc", "--samples", "3", "--out", str(tmp_path), "--no-progress"])
+    assert status == 2
+    assert capsys.readouterr().err == (f"cosim sweep: {path}, line 2, field index: missing; a record "
+                                       f"has the fields index, status, parameters, metrics, error, "
+                                       f"wall_s\n")
+    assert path.read_bytes() == before
+
+
+def test_an_unreachable_scheduler_is_refused_before_anything_is_written(fmu_dir, tmp_path, monkeypatch,
+                                                                        capsys):
+    from cosim.cli import main
+
+    with socket.socket() as probe:  # a port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    monkeypatch.setattr(sweep, "SCHEDULER_TIMEOUT_S", 0.5)  # dask's own default is 30 s
+    status = main(["sweep", "rc", "--samples", "2", "--scheduler", f"127.0.0.1:{port}",
+                   "--out", str(tmp_path / "out"), "--no-progress"])
+    error = capsys.readouterr().err
+    assert status == 2 and error.count("\n") == 1, error
+    assert error.startswith(f"cosim sweep: no dask scheduler answers at tcp://127.0.0.1:{port} ")
+    assert list((tmp_path / "out").iterdir()) == []

@@ -33,16 +33,19 @@ goes on. Two sweeps must not share one file at once.
 
 Python FMUs hold the interpreter lock, so the local cluster is one single-threaded worker
 process per core. An existing scheduler's workers need this package installed and the FMUs at
-``cosim.loops.fmu_dir()`` (``$COSIM_FMU_DIR``) on their machines.
+``cosim.loops.fmu_dir()`` on their machines (``$COSIM_FMU_DIR``, or the FMUs installed with the
+package).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import logging
 import math
 import os
+import re
 import sys
 import time
 from contextlib import contextmanager
@@ -51,10 +54,11 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Iterator, Mapping
 
-import numpy as np
-
-from . import metrics as signal_metrics
+from .arguments import BadInput, integer_in, output_folder, refuse
 from .report import Row, print_table, write_report
+
+# numpy, the simulation modules, dask and matplotlib are imported inside the functions that use
+# them: `cosim sweep` refuses a bad argument or results file before any of them is loaded.
 
 RESULTS_FILE = "samples.jsonl"
 HISTOGRAM_FILE = "histograms.png"
@@ -110,8 +114,10 @@ class Experiment:
     simulate: Callable[[Mapping[str, float]], dict[str, float]]
 
 
-def _bounded(time_s: np.ndarray, signal: np.ndarray, limit: float, what: str) -> None:
-    """Raise Diverged if ``signal`` is not finite or leaves +/- limit anywhere."""
+def _bounded(time_s, signal, limit: float, what: str) -> None:
+    """Raise Diverged if the array ``signal`` is not finite or leaves +/- limit anywhere."""
+    import numpy as np
+
     outside = ~(np.abs(signal) <= limit)  # NaN counts as outside
     if outside.any():
         k = int(np.argmax(outside))
@@ -119,10 +125,9 @@ def _bounded(time_s: np.ndarray, signal: np.ndarray, limit: float, what: str) ->
 
 
 # --- paper 000: the repetitive controller -----------------------------------------------------
-# The experiments' modules (python-control, matplotlib) are imported inside the sample functions:
-# the workers need them, the `cosim` command that only parses its arguments does not.
 
 def _rc_metrics(values: Mapping[str, float]) -> dict[str, float]:
+    from . import metrics as signal_metrics
     from .experiments import rc
     from .loops import two_mass_loop
     from .master import simulate
@@ -214,6 +219,8 @@ PID = Experiment(
 # --- paper 002: the cross-coupled controller --------------------------------------------------
 
 def _ccc_metrics(values: Mapping[str, float]) -> dict[str, float]:
+    import numpy as np
+
     from .design.ccc import GAIN_SETS
     from .experiments import ccc
     from .loops import fmu
@@ -258,14 +265,34 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (RC, PID, CCC)}
 
 # --- sampling ---------------------------------------------------------------------------------
 
+#: the most samples one sweep runs. A 1000-sample sweep takes 3 to 12 minutes on 2 workers, so
+#: this is hours to days of work; a larger count was a typo that filled memory (issue 11). A
+#: finished sweep grows by running it again with a larger count, up to this.
+MAX_SAMPLES = 100_000
+#: seeds are 64-bit unsigned integers (numpy's SeedSequence takes more, nobody needs them)
+MAX_SEED = 2**64 - 1
+#: the widest relative half-width of a parameter: +/- 1000 % of its nominal value
+MAX_SPREAD = 10.0
+
+
+def _is_integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    """A finite int or float (JSON's true and false are not numbers)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 @dataclass(frozen=True)
 class SweepPlan:
     """Which samples a sweep runs.
 
-    experiment: a key of EXPERIMENTS. samples: Monte Carlo sample count (>= 1), or levels: grid
-    values per parameter (>= 2, levels ** parameters samples); exactly one of the two.
-    seed: >= 0, Monte Carlo only. spread: relative half-widths (> 0) replacing the paper's for
-    the parameters named (e.g. ``{"plant.m1": 0.3}``).
+    experiment: a key of EXPERIMENTS. samples: Monte Carlo sample count, or levels: grid
+    values per parameter (>= 2, levels ** parameters samples); exactly one of the two, the
+    sample count at most MAX_SAMPLES. seed: 0 ... MAX_SEED, Monte Carlo only. spread: relative
+    half-widths in (0, MAX_SPREAD] replacing the paper's for the parameters named (e.g.
+    ``{"plant.m1": 0.3}``).
     """
 
     experiment: str
@@ -279,19 +306,25 @@ class SweepPlan:
             raise ValueError(f"experiment {self.experiment!r} is not one of {sorted(EXPERIMENTS)}")
         if (self.samples is None) == (self.levels is None):
             raise ValueError("give exactly one of samples (Monte Carlo) and levels (grid)")
-        if self.samples is not None and not (isinstance(self.samples, int) and self.samples >= 1):
-            raise ValueError(f"samples = {self.samples!r}; allowed: an integer >= 1")
-        if self.levels is not None and not (isinstance(self.levels, int) and self.levels >= 2):
+        if self.samples is not None and not (_is_integer(self.samples)
+                                             and 1 <= self.samples <= MAX_SAMPLES):
+            raise ValueError(f"samples = {self.samples!r}; allowed: an integer 1 ... {MAX_SAMPLES}")
+        if self.levels is not None and not (_is_integer(self.levels) and self.levels >= 2):
             raise ValueError(f"levels = {self.levels!r}; allowed: an integer >= 2")
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise ValueError(f"seed = {self.seed!r}; allowed: an integer >= 0")
+        if not (_is_integer(self.seed) and 0 <= self.seed <= MAX_SEED):
+            raise ValueError(f"seed = {self.seed!r}; allowed: an integer 0 ... {MAX_SEED}")
         names = [p.name for p in EXPERIMENTS[self.experiment].parameters]
         for name, value in self.spread.items():
             if name not in names:
                 raise ValueError(f"spread: {self.experiment} has no parameter {name!r}; "
                                  f"allowed: {', '.join(names)}")
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"spread of {name} = {value!r}; allowed: a number in (0, inf)")
+            if not (_is_number(value) and 0 < value <= MAX_SPREAD):
+                raise ValueError(f"spread of {name} = {value!r}; allowed: a number in "
+                                 f"(0, {MAX_SPREAD:g}]")
+        if self.count > MAX_SAMPLES:
+            raise ValueError(f"a grid of {self.levels} levels over {len(names)} parameters is "
+                             f"{self.count} samples; allowed: at most {MAX_SAMPLES} samples "
+                             f"(levels <= {math.floor(MAX_SAMPLES ** (1 / len(names)) + 1e-9)})")
 
     @property
     def parameters(self) -> tuple[Parameter, ...]:
@@ -307,6 +340,13 @@ class SweepPlan:
         """Sample ``index``'s parameter values by name (in the parameters' units)."""
         if not 0 <= index < self.count:
             raise ValueError(f"index = {index}; allowed: 0 ... {self.count - 1}")
+        return self._values(index)
+
+    def _values(self, index: int) -> dict[str, float]:
+        """values(index) for any index >= 0: Monte Carlo samples beyond the count are those a
+        larger sweep of the same seed runs (grid indices must be below the count)."""
+        import numpy as np
+
         parameters = self.parameters
         if self.levels is None:
             offsets = np.random.default_rng([self.seed, index]).uniform(-1.0, 1.0, len(parameters))
@@ -369,43 +409,181 @@ def run_sample(experiment: str, index: int, values: Mapping[str, float]) -> dict
 
 # --- the results file -------------------------------------------------------------------------
 
-def _repair(path: Path) -> None:
-    """Drop a last line cut short by an interruption (keep it if it is a whole record)."""
-    raw = path.read_bytes()
-    end = raw.rfind(b"\n") + 1
-    if end == len(raw):
-        return
+STATUSES = ("ok", "diverged", "failed")
+RECORD_FIELDS = ("index", "status", "parameters", "metrics", "error", "wall_s")
+#: the longest line a results file may hold (a record is a few hundred bytes); reading stops
+#: there, so a file of one endless line cannot fill the memory
+MAX_LINE_BYTES = 65_536
+#: how close a record's parameters must be to the plan's values for its index (relative): they
+#: are the same floats written and read back; the tolerance leaves room for a numpy release
+#: that changes a last bit of its random numbers
+PARAMETER_RTOL = 1e-9
+
+
+class SweepInputError(ValueError):
+    """An input refused before the sweep starts: a results file that is not this sweep's (the
+    message names the file, the line and the field), or a scheduler that does not answer."""
+
+
+def _shown(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}..."
+
+
+def _strict_json(text: str):
+    """json.loads, refusing what Python's json takes beyond JSON (NaN, Infinity), a key given
+    twice in one object (the second would silently win) and nesting too deep to parse."""
+
+    def no_constant(name: str):
+        raise ValueError(f"{name} is not a JSON number")
+
+    def unique_keys(pairs: list) -> dict:
+        seen = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise ValueError(f"the key {_shown(key)} is given twice")
+            seen.add(key)
+        return dict(pairs)
+
     try:
-        json.loads(raw[end:])
-    except ValueError:
-        with path.open("r+b") as handle:
-            handle.truncate(end)
-    else:
-        with path.open("ab") as handle:
-            handle.write(b"\n")
+        return json.loads(text, parse_constant=no_constant, object_pairs_hook=unique_keys)
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
+def _lines(path: Path) -> Iterator[tuple[int, bytes, bool]]:
+    """(line number, the line without its newline, whether it ends with a newline)."""
+    with path.open("rb") as handle:
+        for number in itertools.count(1):
+            raw = handle.readline(MAX_LINE_BYTES + 1)
+            if not raw:
+                return
+            if len(raw) > MAX_LINE_BYTES:
+                raise SweepInputError(f"{path}, line {number}: longer than {MAX_LINE_BYTES} "
+                                      f"bytes; a record is a few hundred")
+            yield number, raw.rstrip(b"\n"), raw.endswith(b"\n")
+
+
+def _check_header(path: Path, value, plan: SweepPlan) -> None:
+    if not (isinstance(value, dict) and set(value) == {"sweep"}):
+        raise SweepInputError(f"{path}, line 1: not the header of a sweep results file "
+                              f"(allowed: {{\"sweep\": {{...}}}} as written by cosim sweep)")
+    if value["sweep"] != plan.header():
+        raise SweepInputError(f"{path} holds another sweep ({_shown(value['sweep'], 200)}); use "
+                              f"another output directory or delete the file to start this one "
+                              f"({plan.header()})")
+
+
+def check_record(value, plan: SweepPlan, where: str) -> dict:
+    """``value`` if it is a record of ``plan`` (see the module docstring), else SweepInputError
+    naming ``where`` (file and line) and the field: the fields, their types and ranges, and that
+    the parameters are the plan's own for the record's index."""
+
+    def refused(name: str, problem: str) -> SweepInputError:
+        return SweepInputError(f"{where}, field {name}: {problem}")
+
+    if not isinstance(value, dict):
+        raise SweepInputError(f"{where}: a record is a JSON object, not {_shown(value)}")
+    for name in RECORD_FIELDS:
+        if name not in value:
+            raise refused(name, f"missing; a record has the fields {', '.join(RECORD_FIELDS)}")
+    for name in value:
+        if name not in RECORD_FIELDS:
+            raise refused(_shown(name), f"not a field of a record; allowed: {', '.join(RECORD_FIELDS)}")
+    index_limit = MAX_SAMPLES if plan.levels is None else plan.count
+    index = value["index"]
+    if not (_is_integer(index) and 0 <= index < index_limit):
+        raise refused("index", f"{_shown(index)}; allowed: an integer 0 ... {index_limit - 1}")
+    status = value["status"]
+    if not (isinstance(status, str) and status in STATUSES):
+        raise refused("status", f"{_shown(status)}; allowed: one of {', '.join(STATUSES)}")
+
+    expected = plan._values(index)
+    parameters = value["parameters"]
+    if not (isinstance(parameters, dict) and set(parameters) == set(expected)):
+        raise refused("parameters", f"{_shown(parameters)}; allowed: an object of the numbers "
+                                    f"{', '.join(expected)}")
+    for name, number in parameters.items():
+        if not (_is_number(number) and math.isclose(number, expected[name], rel_tol=PARAMETER_RTOL)):
+            raise refused(f"parameters.{name}", f"{_shown(number)}; sample {index} of this sweep "
+                                                f"has {expected[name]!r}")
+
+    metrics = value["metrics"]
+    names = EXPERIMENTS[plan.experiment].metrics
+    if status == "ok":
+        if not (isinstance(metrics, dict) and set(metrics) == set(names)):
+            raise refused("metrics", f"{_shown(metrics)}; allowed: an object of the numbers "
+                                     f"{', '.join(names)}")
+        for name, number in metrics.items():
+            if not _is_number(number):
+                raise refused(f"metrics.{name}", f"{_shown(number)}; allowed: a finite number")
+    elif metrics != {}:
+        raise refused("metrics", f"{_shown(metrics)}; a {status} sample has none: allowed: {{}}")
+
+    error = value["error"]
+    if status == "ok" and error is not None:
+        raise refused("error", f"{_shown(error)}; a finished sample has none: allowed: null")
+    if status != "ok" and not (isinstance(error, str) and error.strip()):
+        raise refused("error", f"{_shown(error)}; a {status} sample says why: allowed: a text")
+    wall_s = value["wall_s"]
+    if wall_s is not None and not (_is_number(wall_s) and wall_s >= 0):
+        raise refused("wall_s", f"{_shown(wall_s)}; allowed: a number of seconds >= 0, or null")
+    return value
 
 
 def read_records(path: Path, plan: SweepPlan) -> dict[int, dict]:
-    """The finished samples of ``plan`` in the results file, by index (the first record of an
-    index wins); an absent file has none. Raises ValueError for a file of another sweep."""
+    """The finished samples of ``plan`` in the results file, by index; an absent or empty file
+    has none.
+
+    The file is untrusted data: its first line must be this plan's header and every other line
+    a record that passes ``check_record``, each index once; anything else raises
+    SweepInputError naming the file, the line and the field. A last line without its newline
+    that is not JSON is a write cut short by an interruption: it is skipped (run_sweep drops it
+    and runs its sample again).
+    """
     if not path.exists():
         return {}
-    lines = path.read_text().splitlines()
-    if not lines:
-        return {}
-    header = json.loads(lines[0]).get("sweep")
-    if header != plan.header():
-        raise ValueError(f"{path} holds another sweep ({header}); use another output directory "
-                         f"or delete the file to start this one ({plan.header()})")
+    if not path.is_file():
+        raise SweepInputError(f"{path} is not a file; allowed: a results file written by cosim sweep")
     records: dict[int, dict] = {}
-    for number, line in enumerate(lines[1:], start=2):
+    line_of: dict[int, int] = {}
+    for number, raw, whole in _lines(path):
         try:
-            record = json.loads(line)
-        except ValueError as error:
-            raise ValueError(f"{path}, line {number}: not a JSON record ({error})") from None
-        if record["index"] < plan.count:
-            records.setdefault(record["index"], record)
+            value = _strict_json(raw.decode("utf-8"))
+        except ValueError as error:  # UnicodeDecodeError is one
+            if not whole:
+                continue
+            raise SweepInputError(f"{path}, line {number}: not a JSON record ({error})") from None
+        if number == 1:
+            _check_header(path, value, plan)
+            continue
+        record = check_record(value, plan, f"{path}, line {number}")
+        index = record["index"]
+        if index in line_of:
+            raise SweepInputError(f"{path}, line {number}, field index: sample {index} is already "
+                                  f"on line {line_of[index]}; each sample is recorded once")
+        line_of[index] = number
+        if index < plan.count:
+            records[index] = record
     return records
+
+
+def _repair(path: Path) -> None:
+    """Drop a last line cut short by an interruption (keep it, adding its newline, if it is
+    JSON). Reads only the file's tail: read_records has refused longer lines already."""
+    size = path.stat().st_size
+    with path.open("r+b") as handle:
+        handle.seek(max(0, size - MAX_LINE_BYTES - 1))
+        tail = handle.read()
+        if not tail or tail.endswith(b"\n"):
+            return
+        last = tail[tail.rfind(b"\n") + 1:]
+        try:
+            _strict_json(last.decode("utf-8"))
+        except ValueError:
+            handle.truncate(size - len(last))
+        else:
+            handle.write(b"\n")
 
 
 def _append(sink, record: dict) -> None:
@@ -416,9 +594,25 @@ def _append(sink, record: dict) -> None:
 
 # --- the runner -------------------------------------------------------------------------------
 
+#: how long to wait for an existing scheduler to answer (dask's own default is 30 s)
+SCHEDULER_TIMEOUT_S = 5
+_SCHEDULER_ADDRESS = re.compile(r"(?:(tcp|tls)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]{0,251}"
+                                r"[A-Za-z0-9])?):([0-9]{1,5})")
+
+
 def default_workers() -> int:
     """One worker process per core this process may run on."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def scheduler_address(text: str) -> str:
+    """The dask scheduler address ``text`` (``tcp://`` added when it has no protocol), or
+    SweepInputError saying what an address looks like."""
+    match = _SCHEDULER_ADDRESS.fullmatch(text)
+    if match is None or not 1 <= int(match[3]) <= 65535:
+        raise SweepInputError(f"--scheduler {_shown(text)} is not a dask scheduler address; "
+                              f"allowed: [tcp:// or tls://]HOST:PORT with PORT 1 ... 65535")
+    return text if match[1] else f"tcp://{text}"
 
 
 @contextmanager
@@ -427,13 +621,23 @@ def _client(scheduler: str | None, workers: int | None) -> Iterator:
 
     if scheduler is not None:
         if workers is not None:
-            raise ValueError("workers sets the size of the local cluster; with a scheduler "
-                             "address the cluster's own workers run the sweep")
-        with Client(scheduler) as client:
+            raise SweepInputError("workers sets the size of the local cluster; with a scheduler "
+                                  "address the cluster's own workers run the sweep")
+        address = scheduler_address(scheduler)
+        try:
+            client = Client(address, timeout=SCHEDULER_TIMEOUT_S)
+        except Exception as error:  # noqa: BLE001
+            # whatever fails while connecting means there is no usable scheduler there: nothing
+            # (OSError after the timeout), or another service, whose reply dask can misread as a
+            # frame length of exabytes (MemoryError)
+            raise SweepInputError(f"no dask scheduler answers at {address} within "
+                                  f"{SCHEDULER_TIMEOUT_S} s ({type(error).__name__}: "
+                                  f"{_shown(str(error), 120)})") from None
+        with client:
             yield client
         return
-    if workers is not None and not (isinstance(workers, int) and workers >= 1):
-        raise ValueError(f"workers = {workers!r}; allowed: an integer >= 1")
+    if workers is not None and not (_is_integer(workers) and workers >= 1):
+        raise SweepInputError(f"workers = {workers!r}; allowed: an integer >= 1")
     with LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                       processes=True, dashboard_address=":0",
                       silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
@@ -453,48 +657,69 @@ def run_sweep(plan: SweepPlan, results: Path, scheduler: str | None = None,
               on_record: Callable[[dict], None] | None = None) -> list[dict]:
     """Run the samples of ``plan`` missing from the results file; returns every record, by index.
 
-    results: the JSON-lines file (created with its header if absent). scheduler: a dask
-    scheduler address, else a local cluster of ``workers`` single-threaded processes (default
-    one per core). progress: show a progress bar on stderr. on_record: called with each record
-    after it is written (an exception it raises, like Ctrl-C, stops the sweep; what was written
-    stays).
+    results: the JSON-lines file (created with its header if absent; an existing one is checked
+    by read_records first). scheduler: a dask scheduler address, else a local cluster of
+    ``workers`` single-threaded processes (default one per core); nothing is written until it
+    answers. progress: show a progress bar on stderr. on_record: called with each record after
+    it is written (an exception it raises, like Ctrl-C, stops the sweep; what was written stays).
+    Only a few samples per worker are submitted at a time, so memory does not grow with the
+    sample count.
     """
     from dask.distributed import as_completed
     from tqdm import tqdm
 
-    results.parent.mkdir(parents=True, exist_ok=True)
-    if results.exists():
-        _repair(results)
     records = read_records(results, plan)
-    if not results.exists() or results.stat().st_size == 0:
-        results.write_text(json.dumps({"sweep": plan.header()}) + "\n")
     todo = [i for i in range(plan.count) if i not in records]
     if not todo:
         return [records[i] for i in range(plan.count)]
-    with _client(scheduler, workers) as client, results.open("a") as sink, \
-            tqdm(total=plan.count, initial=plan.count - len(todo), unit="sample",
-                 desc=f"sweep {plan.experiment}", disable=not progress) as bar:
-        futures = {client.submit(run_sample, plan.experiment, i, plan.values(i), pure=False): i
-                   for i in todo}
-        try:
-            for future in as_completed(futures):
-                index = futures[future]
-                record = _collected(future, index, plan.values(index))
-                _append(sink, record)
-                records[index] = record
-                bar.update()
-                if on_record is not None:
-                    on_record(record)
-        finally:
-            client.cancel(list(futures))
+    with _client(scheduler, workers) as client:
+        results.parent.mkdir(parents=True, exist_ok=True)
+        if results.exists():
+            _repair(results)
+        if not results.exists() or results.stat().st_size == 0:
+            results.write_text(json.dumps({"sweep": plan.header()}) + "\n")
+        pending = iter(todo)
+        futures = {}
+        finished = as_completed()
+
+        def submit_next() -> None:
+            index = next(pending, None)
+            if index is not None:
+                future = client.submit(run_sample, plan.experiment, index, plan.values(index),
+                                       pure=False)
+                futures[future] = index
+                finished.add(future)
+
+        in_flight = max(8, 2 * sum(client.nthreads().values()))
+        with results.open("a") as sink, \
+                tqdm(total=plan.count, initial=plan.count - len(todo), unit="sample",
+                     desc=f"sweep {plan.experiment}", disable=not progress) as bar:
+            for _ in range(in_flight):
+                submit_next()
+            try:
+                for future in finished:
+                    index = futures.pop(future)
+                    record = _collected(future, index, plan.values(index))
+                    _append(sink, record)
+                    records[index] = record
+                    bar.update()
+                    if on_record is not None:
+                        on_record(record)
+                    submit_next()
+            finally:
+                client.cancel(list(futures))
     return [records[i] for i in range(plan.count)]
 
 
 # --- the report -------------------------------------------------------------------------------
 
-_STATISTICS = {"mean": np.mean, "std": np.std, "min": np.min,
-               "p05": lambda v: np.percentile(v, 5), "median": np.median,
-               "p95": lambda v: np.percentile(v, 95), "max": np.max}
+def _statistics(values) -> dict[str, float]:
+    """The distribution of an array of one metric, as the report lists it."""
+    import numpy as np
+
+    return {"mean": np.mean(values), "std": np.std(values), "min": np.min(values),
+            "p05": np.percentile(values, 5), "median": np.median(values),
+            "p95": np.percentile(values, 95), "max": np.max(values)}
 
 
 def _parameters_text(plan: SweepPlan, values: Mapping[str, float]) -> str:
@@ -527,11 +752,11 @@ def summary_rows(plan: SweepPlan, records: list[dict]) -> list[Row]:
             Row(f"{prefix}.failed", "", None, len(by_status["failed"]), "",
                 first("failed") or "a simulation that raises is recorded as failed")]
     for metric, (unit, text) in experiment.metrics.items():
-        values = np.array([r["metrics"][metric] for r in ok], dtype=float)
-        if values.size:
-            rows += [Row(f"{prefix}.{metric}.{name}", unit, None, float(statistic(values)), "",
+        values = [r["metrics"][metric] for r in ok]
+        if values:
+            rows += [Row(f"{prefix}.{metric}.{name}", unit, None, float(statistic), "",
                          text if name == "mean" else "")
-                     for name, statistic in _STATISTICS.items()]
+                     for name, statistic in _statistics(values).items()]
     for claim in experiment.claims:
         holds, judged = claim_share(claim, records)
         share = 100.0 * holds / judged if judged else "no sample judged"
@@ -612,66 +837,83 @@ def add_sweep_command(subparsers) -> argparse.ArgumentParser:
                     "again resumes an interrupted sweep.")
     parser.add_argument("experiment", choices=sorted(EXPERIMENTS),
                         help="rc (paper 000), pid (001) or ccc (002)")
-    parser.add_argument("--samples", type=int,
-                        help=f"Monte Carlo samples (default {DEFAULT_SAMPLES})")
-    parser.add_argument("--grid", type=int, metavar="LEVELS",
-                        help="a full grid of LEVELS values per parameter instead of Monte Carlo")
-    parser.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
+    parser.add_argument("--samples", type=integer_in(1, MAX_SAMPLES),
+                        help=f"Monte Carlo samples, 1 ... {MAX_SAMPLES} (default {DEFAULT_SAMPLES})")
+    parser.add_argument("--grid", type=integer_in(2, MAX_SAMPLES), metavar="LEVELS",
+                        help="a full grid of LEVELS values per parameter instead of Monte Carlo "
+                             f"(at most {MAX_SAMPLES} samples in all)")
+    parser.add_argument("--seed", type=integer_in(0, MAX_SEED), default=0,
+                        help="Monte Carlo seed (default 0)")
     parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="an existing dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=int,
-                        help="worker processes of the local cluster (default: one per core)")
+                        help="an existing dask scheduler, [tcp://]HOST:PORT (default: a local "
+                             f"cluster); refused if it does not answer within {SCHEDULER_TIMEOUT_S} s")
+    parser.add_argument("--workers", type=integer_in(1, default_workers()),
+                        help="worker processes of the local cluster, at most one per core "
+                             "(default: one per core)")
     parser.add_argument("--spread", action="append", default=[], metavar="NAME=FRACTION",
-                        help="replace a parameter's relative half-width, e.g. plant.m1=0.3")
-    parser.add_argument("--out", type=Path,
-                        help="output directory (default out/sweep_<experiment>)")
+                        help="replace a parameter's relative half-width, e.g. plant.m1=0.3, "
+                             f"FRACTION in (0, {MAX_SPREAD:g}]")
+    parser.add_argument("--out", help="output folder (default out/sweep_<experiment>)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
 def _spreads(items: list[str]) -> dict[str, float]:
+    """--spread NAME=FRACTION items by name; SweepPlan checks the names and the ranges."""
     spreads = {}
     for item in items:
-        name, _, value = item.partition("=")
+        name, equals, value = item.partition("=")
+        if not (equals and name.strip() and value.strip()):
+            raise BadInput(f"--spread {_shown(item)} is not NAME=FRACTION (e.g. plant.m1=0.3)")
+        if name in spreads:
+            raise BadInput(f"--spread {_shown(name)} is given twice")
         try:
             spreads[name] = float(value)
         except ValueError:
-            raise ValueError(f"--spread {item!r} is not NAME=FRACTION (e.g. plant.m1=0.3)") \
-                from None
+            raise BadInput(f"--spread {_shown(item)}: {_shown(value)} is not a number; allowed: "
+                           f"a FRACTION in (0, {MAX_SPREAD:g}]") from None
     return spreads
 
 
-def run_sweep_command(args: argparse.Namespace) -> int:
-    """Run ``cosim sweep`` from its parsed arguments; returns the exit status."""
-    from .loops import fmu_dir
+def _checked_command(args: argparse.Namespace) -> tuple[SweepPlan, str | None, Path]:
+    """The plan, scheduler address and results file of ``cosim sweep``, every input checked
+    (BadInput or SweepInputError otherwise), in the order that makes no work or file first."""
+    from .fmu_folder import missing_fmus_message
 
     if args.samples is not None and args.grid is not None:
-        print("cosim sweep: give --samples (Monte Carlo) or --grid (grid), not both",
-              file=sys.stderr)
-        return 2
+        raise BadInput("give --samples (Monte Carlo) or --grid (grid), not both")
+    if args.workers is not None and args.scheduler is not None:
+        raise BadInput("--workers sets the size of the local cluster; with --scheduler the "
+                       "cluster's own workers run the sweep")
     try:
         plan = SweepPlan(args.experiment, seed=args.seed, levels=args.grid,
                          samples=DEFAULT_SAMPLES if args.samples is None and args.grid is None
                          else args.samples, spread=_spreads(args.spread))
     except ValueError as error:
-        print(f"cosim sweep: {error}", file=sys.stderr)
-        return 2
-    if not any(fmu_dir().glob("*.fmu")):
-        print(f"cosim sweep: no FMUs in {fmu_dir()}; run `python build.py` first", file=sys.stderr)
-        return 2
-    out_dir = args.out or Path("out") / f"sweep_{plan.experiment}"
+        raise BadInput(str(error)) from None
+    address = scheduler_address(args.scheduler) if args.scheduler is not None else None
+    missing = missing_fmus_message()
+    if missing:
+        raise BadInput(missing)
+    out_dir = output_folder(args.out if args.out is not None else f"out/sweep_{plan.experiment}")
     results = out_dir / RESULTS_FILE
+    read_records(results, plan)
+    return plan, address, results
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    """Run ``cosim sweep`` from its parsed arguments; returns the exit status."""
     try:
-        records = run_sweep(plan, results, scheduler=args.scheduler, workers=args.workers,
+        plan, address, results = _checked_command(args)
+        records = run_sweep(plan, results, scheduler=address, workers=args.workers,
                             progress=not args.no_progress)
+    except (BadInput, SweepInputError) as error:
+        return refuse("cosim sweep", error)
     except KeyboardInterrupt:
         print(f"cosim sweep: interrupted with {len(read_records(results, plan))} of {plan.count} "
               f"samples in {results}; the same command resumes", file=sys.stderr)
         return 130
-    except ValueError as error:
-        print(f"cosim sweep: {error}", file=sys.stderr)
-        return 2
-    rows = write_sweep_report(out_dir, plan, records)
+    rows = write_sweep_report(results.parent, plan, records)
     print_table(f"sweep_{plan.experiment}", rows)
-    print(f"report: {out_dir / 'report.md'}")
+    print(f"report: {results.parent / 'report.md'}")
     return 0

@@ -1,0 +1,105 @@
+"""Command-line input checked before any work starts: one line on stderr and exit status 2 for
+anything wrong, naming the argument, the value and what is allowed (never a traceback).
+
+Light on purpose: the ``cosim`` command imports this before it knows which command runs.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+from pathlib import Path
+from typing import NoReturn
+
+USAGE_ERROR = 2
+
+
+class BadInput(ValueError):
+    """A refused input; its message is the one line the user sees."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports an error in one line (not usage, then the error) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_ERROR, f"{self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+def refuse(prog: str, message: str) -> int:
+    """Print the one-line refusal; returns the exit status for it."""
+    print(f"{prog}: {_one_line(message)}", file=sys.stderr)
+    return USAGE_ERROR
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+
+
+def integer_in(low: int, high: int):
+    """An argparse type: a decimal integer in [low, high]. Checking the range here refuses
+    ``--samples 99999999999999999999`` before a list of that many samples is made."""
+
+    def parse(text: str) -> int:
+        if not _INTEGER.fullmatch(text.strip()):
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer; allowed: "
+                                             f"an integer {low} ... {high}")
+        value = int(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{value} is out of range; allowed: "
+                                             f"an integer {low} ... {high}")
+        return value
+
+    return parse
+
+
+def output_folder(text: str, option: str = "--out") -> Path:
+    """The folder ``text``, created if needed, after checking that files can be written in it.
+
+    Refuses an empty name (it would mean the current folder without saying so), something that
+    is not a folder (``/dev/null``) and a folder that cannot be created or written (``/proc/x``).
+    """
+    if not text.strip():
+        raise BadInput(f"{option} {text!r} is empty; allowed: the path of a folder to write into "
+                       f"(`.` for the current one)")
+    folder = Path(text).expanduser()
+    if folder.exists() and not folder.is_dir():
+        raise BadInput(f"{option} {text}: exists and is not a folder; allowed: a folder, or a "
+                       f"path where one can be created")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        raise BadInput(f"{option} {text}: cannot write there ({error.strerror or error}); "
+                       f"allowed: a folder you can create and write") from None
+    return folder
+
+
+def output_file(text: str, suffix: str, what: str) -> Path:
+    """The file ``text`` to be written, ending in ``suffix``, its folder created and writable."""
+    if not text.strip():
+        raise BadInput(f"the {what} {text!r} is empty; allowed: a file name ending in {suffix}")
+    path = Path(text).expanduser()
+    if path.suffix.lower() != suffix:
+        raise BadInput(f"the {what} {text} must end in {suffix}")
+    if path.is_dir():
+        raise BadInput(f"the {what} {text} is a folder; allowed: a file name ending in {suffix}")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise BadInput(f"the {what} {text} exists and is not writable")
+    output_folder(str(path.parent), option=f"the folder of the {what}")
+    return path
+
+
+def input_file(text: str, what: str) -> Path:
+    """An existing, readable regular file."""
+    path = Path(text).expanduser()
+    if not text.strip() or not path.is_file():
+        raise BadInput(f"the {what} {text!r} is not a file")
+    if not os.access(path, os.R_OK):
+        raise BadInput(f"the {what} {text} is not readable")
+    return path
