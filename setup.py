@@ -1,0 +1,53 @@
+"""Packaging steps pyproject.toml cannot express (the rest of the metadata is there).
+
+- The wheel carries the FMUs that ``python build.py`` made (fmus/*.fmu) as the package data
+  ``cosim/fmus/``, where ``cosim.fmu_folder`` finds them after ``pip install``. A wheel built
+  without them would install a ``cosim`` that cannot run, so the build stops instead. An
+  editable install (``pip install -e .``) copies nothing: it uses the source tree's fmus/.
+- The FMUs hold a Linux x86-64 library built for this Python version, so the wheel is tagged
+  for this interpreter and platform (e.g. cp311-cp311-linux_x86_64), not py3-none-any.
+"""
+from __future__ import annotations
+
+import importlib.util
+import shutil
+from pathlib import Path
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+from setuptools.dist import Distribution
+
+ROOT = Path(__file__).resolve().parent
+FMUS = ROOT / "fmus"
+
+
+def model_names() -> list[str]:
+    """The FMUs build.py makes from models/ (read from the sources, nothing is imported)."""
+    spec = importlib.util.spec_from_file_location("servo_fmu_build", ROOT / "build.py")
+    build = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build)
+    return [build.model_class_name(script) for script in build.model_scripts()]
+
+
+class BuildPyWithFmus(build_py):
+    def run(self):
+        super().run()
+        if getattr(self, "editable_mode", False):
+            return
+        missing = [name for name in model_names() if not (FMUS / f"{name}.fmu").is_file()]
+        if missing:
+            raise SystemExit(f"setup.py: {len(missing)} FMUs missing in {FMUS} (first "
+                             f"{missing[0]}.fmu): run `python build.py` before building the wheel")
+        target = Path(self.build_lib) / "cosim" / "fmus"
+        shutil.rmtree(target, ignore_errors=True)  # no FMU left over from an earlier build
+        target.mkdir(parents=True)
+        for fmu in sorted(FMUS.glob("*.fmu")):
+            shutil.copy2(fmu, target / fmu.name)
+
+
+class FmuDistribution(Distribution):
+    def has_ext_modules(self) -> bool:
+        return True  # platform-specific wheel tags: see the module docstring
+
+
+setup(cmdclass={"build_py": BuildPyWithFmus}, distclass=FmuDistribution)

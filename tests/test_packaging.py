@@ -1,0 +1,126 @@
+"""The installable package (issue 13): a wheel that carries the FMUs, so that ``pip install`` of
+it gives a working ``cosim`` outside the source tree; an sdist that carries the source tree.
+
+Fresh virtual environments get the wheel or sdist itself and, instead of downloading every
+dependency again, this environment's packages on their path (a .pth line: that adds the folder,
+not its own .pth files, so this environment's editable servo-fmu stays out).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import sysconfig
+import tarfile
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim import __version__
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(*command, cwd: Path, timeout: float = 600, **environment) -> subprocess.CompletedProcess:
+    # outside the tree: no PYTHONPATH to the tree's pysrc, no COSIM_FMU_DIR
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COSIM_FMU_DIR")}
+    return subprocess.run([str(part) for part in command], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env={**env, "MPLBACKEND": "Agg", **environment})
+
+
+def fresh_venv(where: Path, *distribution) -> Path:
+    """A new virtual environment at ``where`` with ``distribution`` (a wheel, an sdist, or
+    ``-e`` and a source tree) installed; returns its bin folder."""
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(where)], check=True, timeout=120)
+    [site] = (where / "lib").glob("python3.*/site-packages")
+    (site / "servo_fmu_test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    install = _run(sys.executable, "-m", "pip", "--python", where / "bin" / "python", "install",
+                   "--no-deps", "--quiet", *distribution, cwd=where)
+    assert install.returncode == 0, install.stderr
+    return where / "bin"
+
+
+@pytest.fixture(scope="session")
+def wheel(fmu_dir, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("dist")
+    built = _run(sys.executable, "-m", "pip", "wheel", ROOT, "--no-deps", "--quiet", "-w", out, cwd=out)
+    assert built.returncode == 0, built.stderr
+    [wheel] = out.glob("servo_fmu-*.whl")
+    return wheel
+
+
+@pytest.fixture(scope="session")
+def wheel_venv(wheel, tmp_path_factory) -> Path:
+    return fresh_venv(tmp_path_factory.mktemp("wheel-venv") / "venv", wheel)
+
+
+def test_the_wheel_carries_every_fmu_and_cosim_finds_them_anywhere(fmu_dir, wheel, wheel_venv, tmp_path):
+    with zipfile.ZipFile(wheel) as archive:
+        packed = {Path(name).name for name in archive.namelist() if name.startswith("cosim/fmus/")}
+    assert packed == {fmu.name for fmu in fmu_dir.glob("*.fmu")} and "TwoMassPlant.fmu" in packed
+    assert wheel.name == f"servo_fmu-{__version__}-cp{sys.version_info.major}{sys.version_info.minor}-" \
+                         f"cp{sys.version_info.major}{sys.version_info.minor}-{wheel.name.split('-')[-1]}"
+    assert not wheel.name.endswith("-none-any.whl")  # the FMUs hold a compiled library
+
+    path = _run(wheel_venv / "cosim", "fmu-path", "TwoMassPlant", cwd=tmp_path)  # an empty folder
+    assert path.returncode == 0, path.stderr
+    fmu = Path(path.stdout.strip())
+    assert fmu.is_file() and fmu.parent == next(wheel_venv.parent.glob("lib/python3.*/site-packages")) / "cosim" / "fmus"
+    version = _run(wheel_venv / "cosim", "--version", cwd=tmp_path)
+    assert version.stdout == f"cosim (servo-fmu) {__version__}\n"
+    build = _run(wheel_venv / "cosim", "build", cwd=tmp_path)  # no source tree here
+    assert build.returncode == 2 and "is not a servo-fmu source tree" in build.stderr
+
+
+@pytest.mark.slow
+def test_cosim_run_and_fmpy_simulate_work_from_the_installed_wheel(wheel_venv, tmp_path):
+    run = _run(wheel_venv / "cosim", "run", "rc", "--out", "X", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert json.loads((tmp_path / "X" / "metrics.json").read_text())["experiment"] == "rc"
+    fmu = _run(wheel_venv / "cosim", "fmu-path", "TwoMassPlant", cwd=tmp_path).stdout.strip()
+    simulated = _run(wheel_venv / "python", "-m", "fmpy", "simulate", fmu, "--output-file", "plant.csv",
+                     cwd=tmp_path)
+    assert simulated.returncode == 0, simulated.stderr
+    assert (tmp_path / "plant.csv").read_text().startswith('"time","x1","v1","x2","v2","u_applied"\n')
+
+
+@pytest.mark.slow
+def test_the_sdist_carries_the_source_tree_and_installs_with_its_fmus(fmu_dir, tmp_path):
+    out = tmp_path / "dist"
+    # run from outside the tree: there, `python -m build` would be the project's build.py
+    built = _run(sys.executable, "-m", "build", "--sdist", "--outdir", out, ROOT, cwd=tmp_path)
+    assert built.returncode == 0, built.stderr
+    [sdist] = out.glob("servo_fmu-*.tar.gz")
+    with tarfile.open(sdist) as archive:
+        names = {name.split("/", 1)[1] for name in archive.getnames() if "/" in name}
+    assert {"build.py", "LICENSE", "CHANGELOG.md", "models/two_mass_plant.py", "fmi_export/__init__.py",
+            "examples/voltage_step.csv", "fmus/TwoMassPlant.fmu", "setup.py"} <= names
+    venv = fresh_venv(tmp_path / "venv", sdist)  # pip builds the wheel from the sdist
+    path = _run(venv / "cosim", "fmu-path", "TwoMassPlant", cwd=tmp_path)
+    assert path.returncode == 0 and "site-packages/cosim/fmus/TwoMassPlant.fmu" in path.stdout
+
+
+@pytest.mark.slow
+def test_an_editable_install_uses_the_source_tree_fmus(fmu_dir, tmp_path):
+    # what the README's set-up does: setup.py copies no FMU, cosim finds the tree's fmus/
+    venv = fresh_venv(tmp_path / "venv", "-e", ROOT)
+    path = _run(venv / "cosim", "fmu-path", "TwoMassPlant", cwd=tmp_path)
+    assert path.returncode == 0 and Path(path.stdout.strip()) == fmu_dir / "TwoMassPlant.fmu"
+
+
+def test_a_wheel_without_the_fmus_is_not_built(tmp_path):
+    # setup.py stops the build instead of making a wheel whose cosim cannot run
+    tree = tmp_path / "tree"
+    for name in ("setup.py", "pyproject.toml", "README.md", "LICENSE", "build.py"):
+        (tree / name).parent.mkdir(parents=True, exist_ok=True)
+        (tree / name).write_bytes((ROOT / name).read_bytes())
+    (tree / "models").mkdir()
+    (tree / "models" / "two_mass_plant.py").write_bytes((ROOT / "models" / "two_mass_plant.py").read_bytes())
+    (tree / "pysrc" / "cosim").mkdir(parents=True)
+    (tree / "pysrc" / "cosim" / "__init__.py").write_bytes((ROOT / "pysrc" / "cosim" / "__init__.py").read_bytes())
+    built = _run(sys.executable, "-m", "pip", "wheel", tree, "--no-deps", "--quiet", "-w", tmp_path / "dist",
+                 cwd=tmp_path)
+    assert built.returncode != 0 and not list((tmp_path / "dist").glob("*.whl"))
+    assert "FMUs missing in" in built.stderr and "run `python build.py` before building the wheel" in built.stderr
