@@ -4,12 +4,13 @@
     from cosim.testing import assert_below, max_contour_error, replace_fmu, run
 
     def test_my_controller_keeps_the_circle_within_10_um():
-        system = replace_fmu(ccc_loop({}, path="polygon"), "ctrl", "build/MyController.fmu")
-        result = run(system, stop_time=path_duration("polygon"))
+        system = replace_fmu(ccc_loop({}, path="circle"), "ctrl", "build/MyController.fmu")
+        result = run(system, stop_time=path_duration("circle"))
         assert_below(max_contour_error(result, after=0.1), 0.010, "circle contour error", "mm")
 
-Plain functions, so they serve pytest, unittest and scripts alike; a failed check is an
-AssertionError whose message names the quantity, its value, the limit and the unit.
+Plain functions, so they serve pytest, unittest and scripts alike (pytest is not needed); a
+failed check is an AssertionError whose message names the quantity, its value, the limit and
+the unit.
 """
 from __future__ import annotations
 
@@ -36,8 +37,14 @@ def replace_fmu(system: System, name: str, fmu: str | Path, **parameters) -> Sys
     """The system with component ``name`` run by the FMU file ``fmu`` instead, with these
     parameter values over its start values; the connections stay, so the FMU needs the same
     input and output names as the one it replaces, and it keeps the replaced one's rate."""
+    path = Path(fmu)
+    if not path.is_file():
+        # said here, naming the user's own file: the master's message for a missing FMU is
+        # about the package's FMUs
+        raise FileNotFoundError(f"replace_fmu: the FMU file {fmu} does not exist "
+                                f"(looked at {path.resolve()})")
     rate = system.components[name].rate if name in system.components else 1
-    return system.replace(name, Component(Path(fmu), parameters, rate))
+    return system.replace(name, Component(path, parameters, rate))
 
 
 def _window(result: Result, signal: str | np.ndarray, after: float) -> np.ndarray:
