@@ -67,6 +67,10 @@ def test_swapping_the_controller_from_the_command_line(fmu_dir, tmp_path):
     (("export-ssp", "rc", "/proc/x.ssp"), "the folder of the archive /proc: cannot write there"),
     (("fmu-path", "Nope"), "cosim fmu-path: unknown FMU 'Nope'; choose one of: ContourLoop"),
     (("plot", "missing.csv", "x.png"), "cosim plot: the CSV file 'missing.csv' is not a file"),
+    (("run", "rc", "--out", "x" * 300), "cosim run: --out xxx"),  # a name too long to stat
+    (("sweep", "rc", "--out", "x" * 300), "cannot write there (File name too long)"),
+    (("export-ssp", "rc", "x" * 300 + ".ssp"), "cosim export-ssp: the archive xxx"),
+    (("plot", "x" * 300 + ".csv", "x.png"), "cosim plot: the CSV file xxx"),
     (("run",), "the following arguments are required: experiment"),
     (("run", "rc", "--bogus"), "unrecognized arguments: --bogus"),
 ])

@@ -67,10 +67,10 @@ def output_folder(text: str, option: str = "--out") -> Path:
         raise BadInput(f"{option} {text!r} is empty; allowed: the path of a folder to write into "
                        f"(`.` for the current one)")
     folder = Path(text).expanduser()
-    if folder.exists() and not folder.is_dir():
-        raise BadInput(f"{option} {text}: exists and is not a folder; allowed: a folder, or a "
-                       f"path where one can be created")
-    try:
+    try:  # even asking whether it exists raises for a name too long
+        if folder.exists() and not folder.is_dir():
+            raise BadInput(f"{option} {text}: exists and is not a folder; allowed: a folder, or "
+                           f"a path where one can be created")
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=folder):
             pass
@@ -87,10 +87,13 @@ def output_file(text: str, suffix: str, what: str) -> Path:
     path = Path(text).expanduser()
     if path.suffix.lower() != suffix:
         raise BadInput(f"the {what} {text} must end in {suffix}")
-    if path.is_dir():
-        raise BadInput(f"the {what} {text} is a folder; allowed: a file name ending in {suffix}")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise BadInput(f"the {what} {text} exists and is not writable")
+    try:
+        if path.is_dir():
+            raise BadInput(f"the {what} {text} is a folder; allowed: a file name ending in {suffix}")
+        if path.exists() and not os.access(path, os.W_OK):
+            raise BadInput(f"the {what} {text} exists and is not writable")
+    except OSError as error:
+        raise BadInput(f"the {what} {text}: cannot write there ({error.strerror or error})") from None
     output_folder(str(path.parent), option=f"the folder of the {what}")
     return path
 
@@ -98,8 +101,11 @@ def output_file(text: str, suffix: str, what: str) -> Path:
 def input_file(text: str, what: str) -> Path:
     """An existing, readable regular file."""
     path = Path(text).expanduser()
-    if not text.strip() or not path.is_file():
-        raise BadInput(f"the {what} {text!r} is not a file")
-    if not os.access(path, os.R_OK):
-        raise BadInput(f"the {what} {text} is not readable")
+    try:
+        if not text.strip() or not path.is_file():
+            raise BadInput(f"the {what} {text!r} is not a file")
+        if not os.access(path, os.R_OK):
+            raise BadInput(f"the {what} {text} is not readable")
+    except OSError as error:
+        raise BadInput(f"the {what} {text}: cannot read it ({error.strerror or error})") from None
     return path

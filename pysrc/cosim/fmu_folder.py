@@ -33,7 +33,10 @@ def source_tree() -> Path | None:
 
 
 def _has_fmus(folder: Path) -> bool:
-    return folder.is_dir() and any(folder.glob("*.fmu"))
+    try:
+        return folder.is_dir() and any(folder.glob("*.fmu"))
+    except OSError:  # a name too long, a folder that cannot be read: no FMUs to be had there
+        return False
 
 
 def fmu_dir() -> Path:
@@ -59,7 +62,7 @@ def fmu(name: str) -> Path:
 def available_fmus() -> list[str]:
     """The names of the FMUs in ``fmu_dir()``, sorted."""
     folder = fmu_dir()
-    return sorted(path.stem for path in folder.glob("*.fmu")) if folder.is_dir() else []
+    return sorted(path.stem for path in folder.glob("*.fmu")) if _has_fmus(folder) else []
 
 
 def missing_fmus_message() -> str | None:
