@@ -1,7 +1,9 @@
 """Tests written the way a user writes them, with cosim.testing: one system, one run, one check."""
 from __future__ import annotations
 
+import re
 from dataclasses import asdict
+from pathlib import Path
 
 import pytest
 
@@ -12,11 +14,13 @@ from cosim.ssp import export_ssp
 from cosim.testing import assert_below, max_contour_error, peak, replace_fmu, rms, run
 
 TRANSIENT_S = 0.1  # s: the start from rest, as the paper-002 experiment skips it
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 @pytest.fixture
 def circle_s(fmu_dir):
-    """One lap of the 1024-gon, R = 50 mm at 3 m/min (s); read from the FMU, so after the build."""
+    """One lap of the paper's circle, a 1024-gon, R = 50 mm at 3 m/min (s); read from the FMU,
+    so after the build."""
     return path_duration("polygon")
 
 
@@ -57,3 +61,20 @@ def test_a_failed_check_says_what_by_how_much_against_which_limit():
         assert_below(0.0123, 0.010, "circle contour error", "mm")
     with pytest.raises(AssertionError, match="settling time = nan s, not below the limit 0.5 s$"):
         assert_below(float("nan"), 0.5, "settling time", "s")
+
+
+def test_the_readme_example_runs_as_a_script_on_a_users_fmu(fmu_dir, tmp_path, monkeypatch, capsys):
+    # README, "Co-simulation tests for your FMUs", with the CCC FMU as "MyController.fmu"
+    section = README.read_text().split("## Co-simulation tests for your FMUs", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    (tmp_path / "MyController.fmu").write_bytes((fmu_dir / "CrossCoupledController.fmu").read_bytes())
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "test_my_controller.py", "exec"), {"__name__": "__main__"})
+    assert capsys.readouterr().out == "passed\n"
+
+
+def test_a_missing_fmu_of_your_own_is_named_as_yours(fmu_dir, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"^replace_fmu: the FMU file MyController.fmu does not "
+                                                r"exist \(looked at .*/MyController.fmu\)$"):
+        replace_fmu(ccc_loop({}, path="circle"), "ctrl", "MyController.fmu")
