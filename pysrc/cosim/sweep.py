@@ -26,7 +26,10 @@ finished sample, written and flushed the moment it finishes::
      "metrics": {"rms_error.period10": 0.0104, ...}, "error": null | "why", "wall_s": 0.93}
 
 Running the same plan on the same file again runs only the samples missing from it (a line cut
-short by an interruption is dropped and its sample run again). A sample whose simulation raises
+short by an interruption is dropped and its sample run again). The file is data from outside:
+before anything runs, ``read_records`` checks every line (plain JSON, never pickled or
+evaluated; the header of this plan; each record's fields, types, ranges and parameters) and
+refuses the file naming the line and the field. A sample whose simulation raises
 is ``failed`` with the exception's text; one whose signals leave the experiment's divergence
 bound, or blow up until an FMU refuses an infinite input, is ``diverged``; either way the sweep
 goes on. Two sweeps must not share one file at once.
@@ -905,9 +908,12 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     """Run ``cosim sweep`` from its parsed arguments; returns the exit status."""
     try:
         plan, address, results = _checked_command(args)
+    except (BadInput, SweepInputError) as error:
+        return refuse("cosim sweep", error)
+    try:
         records = run_sweep(plan, results, scheduler=address, workers=args.workers,
                             progress=not args.no_progress)
-    except (BadInput, SweepInputError) as error:
+    except SweepInputError as error:  # the scheduler did not answer; nothing was written
         return refuse("cosim sweep", error)
     except KeyboardInterrupt:
         print(f"cosim sweep: interrupted with {len(read_records(results, plan))} of {plan.count} "
