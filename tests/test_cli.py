@@ -71,6 +71,7 @@ def test_swapping_the_controller_from_the_command_line(fmu_dir, tmp_path):
     (("sweep", "rc", "--out", "x" * 300), "cannot write there (File name too long)"),
     (("export-ssp", "rc", "x" * 300 + ".ssp"), "cosim export-ssp: the archive xxx"),
     (("plot", "x" * 300 + ".csv", "x.png"), "cosim plot: the CSV file xxx"),
+    (("build", "--source", ""), "cosim build: --source '' is empty"),
     (("run",), "the following arguments are required: experiment"),
     (("run", "rc", "--bogus"), "unrecognized arguments: --bogus"),
 ])

@@ -110,6 +110,7 @@ def test_an_editable_install_uses_the_source_tree_fmus(fmu_dir, tmp_path):
     assert path.returncode == 0 and Path(path.stdout.strip()) == fmu_dir / "TwoMassPlant.fmu"
 
 
+@pytest.mark.slow
 def test_a_wheel_without_the_fmus_is_not_built(tmp_path):
     # setup.py stops the build instead of making a wheel whose cosim cannot run
     tree = tmp_path / "tree"

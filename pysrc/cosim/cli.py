@@ -162,6 +162,8 @@ def _is_source_tree(folder: Path) -> bool:
 def build_command(source: str | None, force: bool) -> int:
     """Rebuild the FMUs of a source tree with its build.py (in a fresh process, so the build's
     imports stay out of this one); the exit status."""
+    if source is not None and not source.strip():
+        return refuse("cosim build", "--source '' is empty; allowed: the folder of a source tree")
     tree = Path(source).expanduser() if source else (fmu_folder.source_tree() or Path.cwd())
     if not _is_source_tree(tree):
         return refuse("cosim build", (

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from .arguments import BadInput
 
-#: more rows than a day at 1 ms would be a file nobody plots as one figure
-MAX_ROWS = 100_000_000
+#: half an hour at 1 ms; more would be a figure of blurred lines and gigabytes of memory
+MAX_ROWS = 2_000_000
 MAX_PLOTTED = 12
 
 
@@ -33,7 +33,8 @@ def read_columns(path: Path) -> dict[str, list[float]]:
                 if len(row) != len(header):
                     raise BadInput(f"{path}, line {number}: {len(row)} values for {len(header)} columns")
                 if number > MAX_ROWS:
-                    raise BadInput(f"{path}: more than {MAX_ROWS} rows")
+                    raise BadInput(f"{path}: more than {MAX_ROWS} rows; allowed: at most {MAX_ROWS} "
+                                   f"(fmpy simulate --output-interval thins them out)")
                 for name, cell in zip(columns, row):
                     try:
                         value = float(cell)
