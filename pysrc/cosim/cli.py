@@ -156,7 +156,10 @@ def plot_command(csv: str, png: str, variables: list[str] | None) -> int:
 
 
 def _is_source_tree(folder: Path) -> bool:
-    return (folder / "build.py").is_file() and (folder / "models").is_dir()
+    try:
+        return (folder / "build.py").is_file() and (folder / "models").is_dir()
+    except OSError:  # a name too long to stat is no source tree either
+        return False
 
 
 def build_command(source: str | None, force: bool) -> int:
