@@ -135,6 +135,8 @@ def other_faults(tmp: Path, fmu_names: list[str]):
         .map(lambda name: (["fmu-path", name], "FMU")),
         st.sampled_from(["", "missing.csv", "/dev/null", str(tmp)])
         .map(lambda csv: (["plot", csv, str(out / "x.png")], "CSV")),
+        st.sampled_from(["", " ", str(tmp), "/dev/null", "/proc", "x" * 300])
+        .map(lambda tree: (["build", "--source", tree], "cosim build")),
         positional_words.filter(lambda name: name not in ("run", "list", "sweep", "export-ssp",
                                                           "fmu-path", "plot", "build"))
         .map(lambda name: ([name], "cosim")),
