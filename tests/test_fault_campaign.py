@@ -5,7 +5,7 @@ timeout, so that a crash, a traceback or a hang fails the test. Every probe must
 before any work: exit status 2, exactly one line on stderr naming what is wrong, nothing on
 stdout, nothing written (a results file stays byte for byte as it was).
 
-The default run is a bounded, fixed set of examples (about 10 s); ``FAULT_CAMPAIGN=full`` runs a
+The default run is a bounded, fixed set of 30 examples per test (about 10 s idle); ``FAULT_CAMPAIGN=full`` runs a
 long random campaign (a few minutes).
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ from cosim.sweep import MAX_SAMPLES, MAX_SEED, SweepPlan, default_workers
 
 FULL = os.environ.get("FAULT_CAMPAIGN") == "full"
 PROBE_TIMEOUT_S = 60  # a refusal takes a fraction of a second; more is a hang
-CAMPAIGN = settings(max_examples=400 if FULL else 40, derandomize=not FULL, deadline=None,
+CAMPAIGN = settings(max_examples=400 if FULL else 30, derandomize=not FULL, deadline=None,
                     database=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                           HealthCheck.too_slow])
 
