@@ -5,8 +5,8 @@ timeout, so that a crash, a traceback or a hang fails the test. Every probe must
 before any work: exit status 2, exactly one line on stderr naming what is wrong, nothing on
 stdout, nothing written (a results file stays byte for byte as it was).
 
-The default run is a bounded, fixed set of 30 examples per test (about 10 s idle); ``FAULT_CAMPAIGN=full`` runs a
-long random campaign (a few minutes).
+The default run is a bounded, fixed set of 30 examples per test (about 10 s idle);
+``FAULT_CAMPAIGN=full`` runs a long random campaign (400 per test, about 4 minutes).
 """
 from __future__ import annotations
 
