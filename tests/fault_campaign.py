@@ -1,7 +1,8 @@
 """The FMUs' fault campaign: a hostile host drives an FMU with arbitrary FMI call sequences.
 
     python tests/fault_campaign.py PROBE.json      run one probe (what the tests start in a subprocess)
-    python tests/fault_campaign.py --full          the long campaign: FAULT_CAMPAIGN=full pytest ...
+    python tests/fault_campaign.py --full          the long campaign of every fault-campaign module
+                                                   (FMUs, SSP and master, CLI and sweep files)
 
 A probe is a JSON document {"fmu": path, "unpacked": folder, "calls": [[name, *args], ...]}. The
 driver makes each call on a fresh fmpy FMU2Slave and prints one JSON line per call: the status,
@@ -113,7 +114,10 @@ def run_in_subprocess(probe: dict, timeout: float = 60.0) -> list[dict]:
 
 if __name__ == "__main__":
     if sys.argv[1:] == ["--full"]:
-        sys.exit(subprocess.call([sys.executable, "-m", "pytest", "-q", os.path.join(os.path.dirname(__file__),
-                                  "test_fault_campaign.py")], env=dict(os.environ, FAULT_CAMPAIGN="full")))
+        import glob
+
+        modules = sorted(glob.glob(os.path.join(os.path.dirname(os.path.abspath(__file__)), "test_fault_campaign*.py")))
+        sys.exit(subprocess.call([sys.executable, "-m", "pytest", "-q", *modules],
+                                 env=dict(os.environ, FAULT_CAMPAIGN="full")))
     probe = json.loads(sys.stdin.read() if sys.argv[1] == "-" else open(sys.argv[1]).read())
     print(json.dumps(run_probe(probe)))

@@ -15,7 +15,7 @@ in, and asserts:
 - the process neither dies nor hangs.
 
 The default profile runs a bounded number of probes; FAULT_CAMPAIGN=full (or
-``python tests/fault_campaign.py --full``) runs the long one.
+``python tests/fault_campaign.py --full``, every campaign module) runs the long one.
 """
 from __future__ import annotations
 
