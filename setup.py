@@ -43,6 +43,10 @@ class BuildPyWithFmus(build_py):
         target.mkdir(parents=True)
         for fmu in sorted(FMUS.glob("*.fmu")):
             shutil.copy2(fmu, target / fmu.name)
+        if (FMUS / "native").is_dir():  # the C twins, for --flavour native
+            (target / "native").mkdir()
+            for fmu in sorted((FMUS / "native").glob("*.fmu")):
+                shutil.copy2(fmu, target / "native" / fmu.name)
 
 
 class FmuDistribution(Distribution):

@@ -200,6 +200,8 @@ def parser() -> OneLineParser:
 
     top = OneLineParser(prog="cosim", description="servo-fmu co-simulation experiments")
     top.add_argument("--version", action="version", version=f"cosim (servo-fmu) {__version__}")
+    top.add_argument("--flavour", choices=("python", "native"), default=None,
+                     help="the FMUs to run: python (default; their models in Python) or native (their C twins)")
     commands = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
     run = commands.add_parser("run", help="run an experiment and write its report")
     run.add_argument("experiment", help=f"one of {', '.join(EXPERIMENTS)}, or all")
@@ -231,6 +233,10 @@ def parser() -> OneLineParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if args.flavour:
+        from .fmu_folder import set_flavour
+
+        set_flavour(args.flavour)
     if args.command == "sweep":
         from . import sweep
 

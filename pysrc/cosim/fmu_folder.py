@@ -7,6 +7,9 @@ The folder, first match wins:
 3. ``fmus/`` of the source tree the package runs from (``pip install -e .`` or
    ``PYTHONPATH=pysrc``), where ``python build.py`` and ``cosim build`` write.
 
+The flavour, ``$COSIM_FLAVOUR`` (``cosim --flavour``): ``python`` (default), the FMUs that run
+their models in Python, or ``native``, their C twins, in the ``native/`` folder beside them.
+
 When none holds an FMU, ``fmu_dir()`` still answers (3, or 2 outside a source tree) so that a
 missing file can be named; ``missing_fmus_message()`` says what was looked at and what to do.
 """
@@ -16,6 +19,8 @@ import os
 from pathlib import Path
 
 ENVIRONMENT_VARIABLE = "COSIM_FMU_DIR"
+FLAVOUR_VARIABLE = "COSIM_FLAVOUR"
+FLAVOURS = ("python", "native")
 PACKAGE_FMUS = Path(__file__).resolve().parent / "fmus"
 _SOURCE_ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,8 +44,28 @@ def _has_fmus(folder: Path) -> bool:
         return False
 
 
+def flavour() -> str:
+    """``python`` or ``native``, from $COSIM_FLAVOUR (default python)."""
+    value = os.environ.get(FLAVOUR_VARIABLE, "python")
+    if value not in FLAVOURS:
+        raise FmuFolderError(f"{FLAVOUR_VARIABLE} = {value!r} is not a flavour; choose one of: {', '.join(FLAVOURS)}")
+    return value
+
+
+def set_flavour(name: str) -> None:
+    """Run the FMUs of flavour ``name`` from now on (in this process and the ones it starts)."""
+    if name not in FLAVOURS:
+        raise FmuFolderError(f"flavour {name!r} is not one of: {', '.join(FLAVOURS)}")
+    os.environ[FLAVOUR_VARIABLE] = name
+
+
 def fmu_dir() -> Path:
-    """The folder of the built FMUs (see the module docstring for the order)."""
+    """The folder of the built FMUs of the flavour in use (see the module docstring)."""
+    base = _base_dir()
+    return base / "native" if flavour() == "native" else base
+
+
+def _base_dir() -> Path:
     if ENVIRONMENT_VARIABLE in os.environ:
         value = os.environ[ENVIRONMENT_VARIABLE]
         if not value.strip():

@@ -15,8 +15,23 @@
  * is the outputs at the start time, after initialisation.
  *
  * Exit status: 0 on success, 2 on bad usage, 3 when the FMU refuses a call.
+ *
+ * It builds for Linux (dlopen) and, with mingw-w64, for Windows (LoadLibrary), where it runs the
+ * win64 binaries of the native FMUs under wine.
  */
+#ifdef _WIN32
+#include <windows.h>
+#define open_library(path) ((void *)LoadLibraryA(path))
+#define library_symbol(library, name) ((void *)GetProcAddress((HMODULE)(library), (name)))
+#define close_library(library) FreeLibrary((HMODULE)(library))
+static const char *library_error(void) { return "LoadLibrary failed"; }
+#else
 #include <dlfcn.h>
+#define open_library(path) dlopen((path), RTLD_NOW | RTLD_LOCAL)
+#define library_symbol(library, name) dlsym((library), (name))
+#define close_library(library) dlclose(library)
+static const char *library_error(void) { return dlerror(); }
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -57,7 +72,7 @@ static int parse_vrs(const char *text, fmi2ValueReference *vrs)
 
 static void *symbol(void *library, const char *name)
 {
-    void *address = dlsym(library, name);
+    void *address = library_symbol(library, name);
     if (address == NULL) {
         fprintf(stderr, "fmi2_host: missing symbol %s\n", name);
         exit(3);
@@ -101,9 +116,9 @@ int main(int argc, char **argv)
         return 2;
     }
 
-    void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    void *library = open_library(argv[1]);
     if (library == NULL) {
-        fprintf(stderr, "fmi2_host: %s\n", dlerror());
+        fprintf(stderr, "fmi2_host: %s\n", library_error());
         return 3;
     }
     fmi2InstantiateTYPE *instantiate = symbol(library, "fmi2Instantiate");
@@ -148,6 +163,6 @@ int main(int argc, char **argv)
     CHECK(terminate(c));
     free_instance(c);
     fflush(stdout);
-    dlclose(library);
+    close_library(library);
     return 0;
 }
