@@ -7,7 +7,8 @@ plants and discrete controllers therefore equals, sample for sample, the same di
 written directly in numpy.
 
 Every instance is terminated and freed on every way out of ``simulate``: normal return, an FMU
-error, a Python exception, Ctrl-C.
+error, a Python exception, Ctrl-C, SIGTERM. The FMUs are unpacked into a folder private to the
+process (``tempfile.mkdtemp``), removed at exit, SIGTERM included.
 """
 from __future__ import annotations
 
@@ -15,19 +16,22 @@ import atexit
 import ctypes
 import itertools
 import math
+import numbers
 import shutil
+import signal
 import tempfile
+import threading
 import time as clock
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract
 from fmpy.fmi1 import printLogMessage
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
 from fmpy.logging import addLoggerProxy
 
-from .system import Port, System, WiringError, evaluation_order, model_description, resolved_connections
+from .system import (Port, System, WiringError, evaluation_order, model_description,
+                     resolved_connections, unpack)
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -66,25 +70,65 @@ class Result:
                    header=header, comments="", fmt="%.17g")
 
 
-class _Extracted:
-    """FMU archives unpacked once per process, reused by every instance and run."""
+class _Termination:
+    """SIGTERM handled as Ctrl-C is: the process unwinds (every ``finally`` runs, so every
+    instance is terminated and freed), then exits with status 143 running its atexit hooks (so
+    the unpacked FMUs are removed). Installed by ``private_folder`` when SIGTERM still has its
+    default action and this is the main thread; a host's own handler is left alone.
+
+    The handler raises SystemExit; when it fires inside a Python FMU's code, the FMU turns the
+    exception into fmi2Error, so ``simulate`` also re-raises SystemExit for a failure that
+    follows a SIGTERM (``requested``)."""
 
     def __init__(self):
-        self._root = Path(tempfile.mkdtemp(prefix="cosim_fmus_"))
+        self.requested = False
+        self.installed = False
+
+    def install(self) -> None:
+        if self.installed or threading.current_thread() is not threading.main_thread():
+            return
+        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, self._handle)
+        self.installed = True
+
+    def _handle(self, signum, frame):
+        self.requested = True
+        raise SystemExit(128 + signum)
+
+
+_TERMINATION = _Termination()
+
+
+def private_folder(prefix: str, parent: Path | None = None) -> Path:
+    """A new folder only this user can enter (mode 0700) in ``parent`` (default: the temporary
+    directory), removed at exit and on SIGTERM."""
+    _TERMINATION.install()
+    if parent is not None:
+        parent.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
+class _Extracted:
+    """FMU archives unpacked once per process into a private folder, reused by every instance
+    and run; unpacked under the limits of ``cosim.system.ArchiveLimits``."""
+
+    def __init__(self):
+        self._root: Path | None = None
         self._dirs: dict[tuple[Path, float], Path] = {}
 
     def directory(self, fmu: Path) -> Path:
         key = (fmu.resolve(), fmu.stat().st_mtime)
         if key not in self._dirs:
-            self._dirs[key] = Path(extract(str(fmu), str(self._root / f"{len(self._dirs)}_{fmu.stem}")))
+            if self._root is None:
+                self._root = private_folder("cosim_fmus_")
+            target = self._root / f"{len(self._dirs)}_{fmu.stem}"
+            self._dirs[key] = unpack(fmu, target, f"FMU file {fmu}")
         return self._dirs[key]
-
-    def cleanup(self) -> None:
-        shutil.rmtree(self._root, ignore_errors=True)
 
 
 _EXTRACTED = _Extracted()
-atexit.register(_EXTRACTED.cleanup)
 
 # fmpy's logger proxy (which formats the variadic message) forwards to ONE Python logger, the
 # last one registered, for every FMU of the process. So one dispatcher lives as long as the
@@ -114,15 +158,22 @@ class Instance:
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[str] = []
         self.time = 0.0
+        if self.description.coSimulation is None:
+            raise WiringError(f"{name}: FMU file {fmu} is not a Co-Simulation FMU")
+        unzipped = _EXTRACTED.directory(fmu)
         self._environment = next(_environments)
         _LOGGING_INSTANCES[self._environment] = self
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = _DISPATCH_LOG
         self._callbacks.componentEnvironment = self._environment
         addLoggerProxy(ctypes.byref(self._callbacks))
-        self._fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=str(_EXTRACTED.directory(fmu)),
-                              modelIdentifier=self.description.coSimulation.modelIdentifier,
-                              instanceName=name)
+        try:
+            self._fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=str(unzipped),
+                                  modelIdentifier=self.description.coSimulation.modelIdentifier,
+                                  instanceName=name)
+        except Exception as error:  # fmpy: a bare Exception for a missing binary, OSError from dlopen
+            _LOGGING_INSTANCES.pop(self._environment, None)
+            raise WiringError(f"{name}: FMU file {fmu}: its binary cannot be loaded ({error})") from None
         self._raw = self._fmu._functions  # the C functions, without fmpy's per-call checks
         self.component = None
         self.initialized = False
@@ -194,22 +245,30 @@ class _Transfer:
     """
 
     def __init__(self, instance: Instance, call: str, names: list[str], slots: list[int],
-                 values: ctypes.Array):
+                 values: ctypes.Array, transformations: dict | None = None):
         self.instance, self.call, self.names = instance, call, names
         n = len(names)
         vrs = (ctypes.c_uint * n)(*(instance.variables[name].valueReference for name in names))
         consecutive = slots == list(range(slots[0], slots[0] + n))
         if call == "get" and not consecutive:
             raise AssertionError(f"the plan read {names} of {instance.name} into scattered slots")
-        if consecutive:
+        transformed = [(transformations or {}).get(f"{instance.name}.{name}") for name in names]
+        if consecutive and not any(transformed):
             buffer = (ctypes.c_double * n).from_buffer(values, slots[0] * ctypes.sizeof(ctypes.c_double))
             self.gather = None
         else:
             buffer = (ctypes.c_double * n)()
             gathered, sources, everything = np.frombuffer(buffer), np.array(slots), np.frombuffer(values)
+            if any(transformed):
+                factors = np.array([t.factor if t else 1.0 for t in transformed])
+                offsets = np.array([t.offset if t else 0.0 for t in transformed])
 
-            def gather():
-                gathered[:] = everything[sources]
+                def gather():
+                    np.multiply(everything[sources], factors, out=gathered)
+                    np.add(gathered, offsets, out=gathered)
+            else:
+                def gather():
+                    gathered[:] = everything[sources]
             self.gather = gather
         self.function = instance.hot_call("fmi2GetReal" if call == "get" else "fmi2SetReal")
         self.arguments = (ctypes.c_void_p(instance.component), vrs, ctypes.c_size_t(n), buffer)
@@ -297,11 +356,78 @@ def timing_table(log: list[dict]) -> list[str]:
     return lines
 
 
-def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timing: bool = False,
-             record: list[str] | None = None, output_interval: int = 1, sink: Path | None = None,
-             algorithm: str = "ordered") -> Result:
+MAX_STEPS = 10**9  # communication points of one run: 11.6 days simulated at 1 ms
+MAX_KEPT_VALUES = 10**8  # recorded numbers held in memory (800 MB); beyond, stream with sink=
+#: how far (stop - start) / step may be from a whole number of steps, relative to that number
+WHOLE_STEPS_TOLERANCE = 1e-9
+
+
+def _real(name: str, value, allowed: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        raise WiringError(f"{name} = {value!r}: allowed: {allowed}")
+    return float(value)
+
+
+def _integer(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise WiringError(f"{name} = {value!r}: must be an integer >= 1 (steps)")
+    return int(value)
+
+
+def checked_run(system: System, stop_time, start_time, output_interval, algorithm, record,
+                sink) -> tuple[float, float, int]:
+    """(start, stop, number of steps) of a run, every argument checked before any work: each
+    error names the argument and what it may be."""
+    step = _real("step", system.step, "a finite number of seconds > 0")
+    if not step > 0:
+        raise WiringError(f"step = {step!r} s: allowed: a finite number of seconds > 0")
+    start = _real("start_time", system.start_time if start_time is None else start_time,
+                  "a finite number of seconds")
+    if stop_time is None and system.stop_time is None:
+        raise WiringError("stop_time is not given and the system states none: pass stop_time=... (s)")
+    stop = _real("stop_time", system.stop_time if stop_time is None else stop_time,
+                 f"a finite number of seconds > start_time = {start!r} s")
+    if not stop > start:
+        raise WiringError(f"stop_time = {stop!r} s must be greater than start_time = {start!r} s")
+    steps = (stop - start) / step
+    if not steps <= MAX_STEPS:
+        raise WiringError(f"stop_time - start_time = {stop - start!r} s is {steps:.3g} steps of "
+                          f"{step!r} s; allowed: at most {MAX_STEPS} steps per run")
+    n_steps = round(steps)
+    # Refused rather than ending on a shorter last step: the controller FMUs are discrete at
+    # the communication step and refuse any other step size (sample_time), so a short last
+    # step would fail in them, or change the discretisation of those that accept it.
+    if n_steps < 1 or abs(steps - n_steps) > WHOLE_STEPS_TOLERANCE * max(n_steps, 1):
+        below, above = start + math.floor(steps) * step, start + math.ceil(steps) * step
+        nearest = ", ".join(f"{t:.12g}" for t in (below, above) if t > start)
+        raise WiringError(f"stop_time = {stop!r} s is not a whole number of steps of {step!r} s "
+                          f"after start_time = {start!r} s; allowed: start_time + k * step, "
+                          f"nearest {nearest} s")
+    if algorithm not in ALGORITHMS:
+        raise WiringError(f"algorithm = {algorithm!r}: must be one of {', '.join(ALGORITHMS)}")
+    interval = _integer("output_interval", output_interval)
+    if record is not None and (isinstance(record, str) or not all(isinstance(name, str) for name in record)):
+        raise WiringError(f"record = {record!r}: must be a list of 'component.variable' names")
+    if sink is None:
+        columns = sum(len(model_description(c.fmu).outputs) for c in system.components.values())
+        kept = (n_steps // interval + 1) * (columns if record is None else len(record))
+        if kept > MAX_KEPT_VALUES:
+            raise WiringError(f"the run would keep {kept} values in memory; allowed: at most "
+                              f"{MAX_KEPT_VALUES}: record fewer outputs, raise output_interval "
+                              "or stream the rows to a file with sink=")
+    for name, component in system.components.items():
+        _integer(f"{name}: rate", component.rate)
+    return start, stop, n_steps
+
+
+def simulate(system: System, stop_time: float | None = None, start_time: float | None = None, *,
+             timing: bool = False, record: list[str] | None = None, output_interval: int = 1,
+             sink: Path | None = None, algorithm: str = "ordered") -> Result:
     """Run the system from start_time to stop_time (s) at its fixed step.
 
+    stop_time, start_time: default the system's own (``System.stop_time``, ``start_time``; an
+        SSP archive's DefaultExperiment). stop_time - start_time must be a whole number of steps,
+        at most MAX_STEPS.
     record: the outputs to record, as ``"component.variable"`` (default: every output).
     output_interval: record every k-th communication point (k >= 1); t_0 is always recorded.
     sink: stream the recorded rows to this CSV file instead of keeping them in memory (the
@@ -313,27 +439,18 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
         (``result.timing["calls"]``); the timer's own cost then counts as the master's.
     A component whose ``rate`` is r > 1 is sampled every r-th point: its inputs set, its
     outputs read and its doStep taken (over r steps) only then; its outputs hold in between.
+    An input with a ``System.transformations`` entry receives factor * source + offset.
 
-    Returns a Result; raises WiringError for a bad system or option and SimulationError when
-    an FMU refuses a call.
+    Returns a Result; raises WiringError for a bad system or argument (before any FMU is
+    instantiated) and SimulationError when an FMU refuses a call.
     """
-    if not system.step > 0:
-        raise WiringError(f"step = {system.step} s: the communication step must be > 0")
-    if not stop_time > start_time:
-        raise WiringError(f"stop_time = {stop_time} s must be greater than start_time = {start_time} s")
-    if algorithm not in ALGORITHMS:
-        raise WiringError(f"algorithm = {algorithm!r}: must be one of {', '.join(ALGORITHMS)}")
-    if not (isinstance(output_interval, int) and output_interval >= 1):
-        raise WiringError(f"output_interval = {output_interval!r}: must be an integer >= 1 (steps)")
-    for name, component in system.components.items():
-        if not (isinstance(component.rate, int) and component.rate >= 1):
-            raise WiringError(f"{name}: rate = {component.rate!r} must be an integer >= 1 (steps)")
+    start_time, stop_time, n_steps = checked_run(system, stop_time, start_time, output_interval,
+                                                 algorithm, record, sink)
     rates = {name: component.rate for name, component in system.components.items()}
     period = math.lcm(*rates.values())
     if period > MAX_RATE_PERIOD:
         raise WiringError(f"rates {rates} repeat only every {period} steps; choose "
                           f"rates whose least common multiple is at most {MAX_RATE_PERIOD} steps")
-    n_steps = int(round((stop_time - start_time) / system.step))
     instances: dict[str, Instance] = {}
     try:
         for name, component in system.components.items():
@@ -349,6 +466,10 @@ def simulate(system: System, stop_time: float, start_time: float = 0.0, *, timin
         if _timing_log is not None:
             _timing_log.append(result.timing)
         return result
+    except Exception as error:
+        if _TERMINATION.requested:  # a SIGTERM the FMU turned into fmi2Error
+            raise SystemExit(128 + signal.SIGTERM) from error
+        raise
     finally:
         for instance in reversed(list(instances.values())):
             instance.close()
@@ -401,7 +522,8 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     h = system.step
     buffer = (ctypes.c_double * max(len(names), 1))()
     values = np.frombuffer(buffer)[: len(names)]
-    transfers = [_Transfer(instances[component], call, variables, slots, buffer)
+    transfers = [_Transfer(instances[component], call, variables, slots, buffer,
+                           dict(system.transformations) if call == "set" else None)
                  for call, component, variables, slots in steps]
     recorded_names = [names[i] for i in columns]
     every_output = np.array_equal(columns, np.arange(len(names)))

@@ -9,13 +9,22 @@
 
 ``evaluation_order`` turns the declared output dependencies of the FMUs into the order in which
 outputs are read at one instant, and refuses algebraic loops.
+
+Archives (FMUs, and the SSP archives of ``cosim.ssp``) are read through ``checked_archive`` and
+unpacked with ``unpack``: every member's declared size is checked against ``ArchiveLimits``
+before a byte is decompressed, and no member is written outside its target folder.
 """
 from __future__ import annotations
 
+import math
+import os
+import posixpath
+import shutil
+import zipfile
 from dataclasses import dataclass, field, replace as dataclass_replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Mapping
+from typing import Iterable, Mapping
 
 from fmpy import read_model_description
 
@@ -38,12 +47,30 @@ class Component:
 
 
 @dataclass(frozen=True)
+class LinearTransformation:
+    """What a connection carries into its input: ``factor * source + offset`` (SSP 1.0's
+    LinearTransformation), for example 1000 from an output in m to an input in mm."""
+
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
 class System:
-    """Components by instance name and connections ``("src.output", "dst.input")``; step in s."""
+    """Components by instance name and connections ``("src.output", "dst.input")``; step in s.
+
+    transformations: input ``"dst.input"`` -> the LinearTransformation its connection applies
+        (inputs not listed receive their source's value unchanged).
+    start_time, stop_time: the experiment's own duration (s), used by ``simulate`` and written
+        into an SSP archive's DefaultExperiment; stop_time None: the caller gives it.
+    """
 
     components: Mapping[str, Component]
     connections: tuple[tuple[str, str], ...] | list[tuple[str, str]]
     step: float = 1e-3
+    transformations: Mapping[str, LinearTransformation] = field(default_factory=dict)
+    start_time: float = 0.0
+    stop_time: float | None = None
 
     def replace(self, name: str, component: Component, connections=None) -> "System":
         """The same system with one component swapped (and, optionally, new connections)."""
@@ -54,9 +81,118 @@ class System:
                                  connections=self.connections if connections is None else connections)
 
 
+class ArchiveError(WiringError):
+    """A ZIP archive (FMU or SSP) that is not one, or exceeds ``ArchiveLimits``."""
+
+
+@dataclass(frozen=True)
+class ArchiveLimits:
+    """What an archive may hold before anything is unpacked. Our own FMUs are about 0.4 MB
+    (5 MB for a loop FMU) unpacked, 20-90 members, compressed 1:1 to 1:12; these limits leave
+    a wide margin and stop a zip bomb (a 1.4 MB member inflating to 1 GiB) before it inflates."""
+
+    #: sum of the uncompressed sizes of the members unpacked from one archive
+    total_bytes: int = 256 * 2**20
+    #: uncompressed : compressed size of a member larger than ``ratio_above_bytes``
+    ratio: float = 100.0
+    ratio_above_bytes: int = 2**20
+    members: int = 10_000
+
+
+LIMITS = ArchiveLimits()
+
+
+def checked_archive(path: Path, what: str, limits: ArchiveLimits = LIMITS) -> zipfile.ZipFile:
+    """``path`` opened as a ZIP file whose directory is sane: at most ``limits.members`` members,
+    every member name a relative path inside the archive. ``what`` names the file in errors
+    (e.g. ``"FMU file x.fmu"`` or ``"a.ssp: member resources/x.fmu"``)."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError, ValueError) as error:
+        raise ArchiveError(f"{what} is not a ZIP archive ({error})") from None
+    infos = archive.infolist()
+    if len(infos) > limits.members:
+        archive.close()
+        raise ArchiveError(f"{what} has {len(infos)} members; allowed: at most {limits.members}")
+    for info in infos:
+        if inside_archive(info.filename) is None:
+            archive.close()
+            raise ArchiveError(f"{what}: member name {info.filename!r} points outside the archive")
+    return archive
+
+
+def inside_archive(name: str) -> str | None:
+    """The normalised form of a member name or relative reference, or None where it is absolute,
+    climbs out with ``..``, uses backslashes or a drive or URI scheme, or is empty."""
+    if not name or "\\" in name or "\0" in name or name.startswith("/") or ":" in name.split("/")[0]:
+        return None
+    normal = posixpath.normpath(name)
+    if normal in (".", "..") or normal.startswith("../"):
+        return None
+    return normal
+
+
+def check_sizes(archive: zipfile.ZipFile, names: Iterable[str], what: str,
+                limits: ArchiveLimits = LIMITS) -> None:
+    """Refuse, before decompressing, members whose declared sizes exceed ``limits``. The declared
+    size is what zipfile inflates at most (a member that inflates past it fails its CRC)."""
+    total = 0
+    for name in names:
+        info = archive.getinfo(name)
+        total += info.file_size
+        ratio = info.file_size / max(info.compress_size, 1)
+        if info.file_size > limits.ratio_above_bytes and ratio > limits.ratio:
+            raise ArchiveError(f"{what}: member {name!r} inflates {ratio:.0f}:1 to {info.file_size} "
+                               f"bytes; allowed: at most {limits.ratio:g}:1 for members over "
+                               f"{limits.ratio_above_bytes} bytes")
+        if total > limits.total_bytes:
+            raise ArchiveError(f"{what}: members unpack to more than {limits.total_bytes} bytes "
+                               f"(at {name!r}); allowed: at most {limits.total_bytes} bytes")
+
+
+def read_member(archive: zipfile.ZipFile, name: str, what: str) -> bytes:
+    """One member's bytes (sizes checked first); a corrupt member is an ArchiveError naming it."""
+    check_sizes(archive, [name], what)
+    try:
+        return archive.read(name)
+    except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as error:
+        raise ArchiveError(f"{what}: member {name!r} cannot be read ({error})") from None
+
+
+def unpack(path: Path, target: Path, what: str, names: Iterable[str] | None = None) -> Path:
+    """Unpack the members ``names`` (default: all) of the archive ``path`` into ``target``, a
+    folder that must not exist yet (made here, private to this user), after ``check_sizes``."""
+    with checked_archive(path, what) as archive:
+        names = [info.filename for info in archive.infolist()] if names is None else list(names)
+        check_sizes(archive, names, what)
+        os.makedirs(target, mode=0o700)
+        try:
+            for name in names:
+                destination = target / inside_archive(name)
+                if name.endswith("/"):
+                    destination.mkdir(parents=True, exist_ok=True)
+                    continue
+                destination.parent.mkdir(parents=True, exist_ok=True)
+                with archive.open(name) as source, open(destination, "xb") as sink:
+                    shutil.copyfileobj(source, sink)
+        except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as error:
+            shutil.rmtree(target, ignore_errors=True)
+            raise ArchiveError(f"{what}: member {name!r} cannot be unpacked ({error})") from None
+    return target
+
+
 @lru_cache(maxsize=64)
 def _model_description(path: Path, mtime: float):
-    return read_model_description(str(path))
+    what = f"FMU file {path}"
+    with checked_archive(path, what) as archive:
+        if "modelDescription.xml" not in archive.namelist():
+            raise ArchiveError(f"{what} has no modelDescription.xml: not an FMU")
+        read_member(archive, "modelDescription.xml", what)  # sizes and CRC checked before fmpy reads it
+    try:
+        return read_model_description(str(path))
+    except Exception as error:  # fmpy raises a bare Exception for a schema violation
+        raise WiringError(f"{what}: its modelDescription.xml is not valid FMI 2.0: "
+                          f"{str(error).splitlines()[0] if str(error) else type(error).__name__}") from None
 
 
 def model_description(path: Path):
@@ -106,6 +242,13 @@ def resolved_connections(system: System) -> dict[Port, Port]:
         if dst in sources:
             raise WiringError(f"input {dst} is connected twice: from {sources[dst]} and from {src}")
         sources[dst] = src
+    for port, transformation in system.transformations.items():
+        if not any(str(dst) == port for dst in sources):
+            raise WiringError(f"transformation on {port!r}: no connection ends there; connected "
+                              f"inputs: {', '.join(str(dst) for dst in sources) or 'none'}")
+        if not (math.isfinite(transformation.factor) and math.isfinite(transformation.offset)):
+            raise WiringError(f"transformation on {port}: factor {transformation.factor!r} and "
+                              f"offset {transformation.offset!r} must be finite")
     return sources
 
 
