@@ -1,42 +1,55 @@
 """Systems as SSP 1.0 archives: export a System with its FMUs, load one back into the master.
 
-    export_ssp(two_mass_loop("rc"), "rc.ssp")
-    result = simulate(load_ssp("rc.ssp"), stop_time=20.0)     # the same numbers, bit for bit
+    export_ssp(two_mass_loop("rc"), "rc.ssp", stop_time=20.0)
+    result = simulate(load_ssp("rc.ssp"))          # the archive's own experiment, 0 to 20 s
 
-An .ssp is a ZIP holding ``SystemStructure.ssd`` and every FMU once under ``resources/``. The ssd
-lists each instance as a Component (source ``resources/<FMU>.fmu``) with its inputs and outputs
-as connectors, its parameter values as an inline ParameterSet (typed as the FMU declares them,
-each Real in the shortest text that reads back as the same double), the connections, the
-units of connectors and parameters (SI base units, where the unit string is made of the
-symbols in ``_SI_UNITS``), and in annotations of type
-``MASTER_ANNOTATION`` what SSP 1.0 has no element for: the communication step (on the
-DefaultExperiment) and a component's rate where it is not 1 (on the Component; a tool that
-ignores the annotation steps that component at every communication point). Connections
-between differently named units carry ``suppressUnitConversion="true"``: this master passes
-values through unchanged, and the file says so.
+An .ssp is a ZIP holding ``SystemStructure.ssd`` and every FMU once under ``resources/``. What
+another SSP tool needs to run the experiment the archive came from is in SSP 1.0's own elements:
 
-Both directions validate the ssd (and each ParameterSet) against the SSP 1.0 schemas shipped with
-fmpy; ``load_ssp`` reads the archive with ``fmpy.ssp.ssd.read_ssd``. What the master cannot run
-(nested systems, connections to system connectors, transformations, parameter mappings) is
-refused with an SSPError, as are a missing FMU and a connection to an unknown component.
+- the DefaultExperiment's startTime and stopTime (the experiment's duration); the master's step
+  is in an annotation of type ``MASTER_ANNOTATION`` (SSP 1.0 has no element for it), as is a
+  component's rate where it is not 1;
+- one ParameterSet for the whole archive, bound on the System, with hierarchical names
+  (``ctrl.Kp``): SSP 1.0's rule for system-level bindings, which every tool applies (a tool
+  that applies only one named set applies all of them); typed as the FMU declares them, each
+  Real in the shortest text that reads back as the same double, with its unit;
+- connections whose units agree, or are converted: between different units of one dimension
+  (m into mm) the tool converts by the archive's Unit definitions; where the master passes a
+  value unchanged between units it cannot convert (a force in N into an input in V), the
+  connection says so with ``suppressUnitConversion`` and a LinearTransformation of factor 1;
+  a ``System.transformations`` entry becomes that connection's LinearTransformation.
+
+This master passes values unchanged. A component fed from an output in another unit of the
+same dimension (paper 001's PID, declared in mm and V/mm, fed metres) computes, in the master,
+in the unit it is fed: the export writes it in its declared units instead (``_used_units``):
+its connections are left to the tool's unit conversion and its Real parameters whose units
+contain the substituted unit (the gains, V/m -> V/mm) are rescaled, so that in any tool the
+FMU computes the same physical result in the units it declares.
+
+``load_ssp`` reads an archive as a hostile file: only the ssd and the FMUs it references are
+unpacked, into a folder private to the process, under ``cosim.system.ArchiveLimits``; a
+component source must name a member inside the archive; every bad input (not an archive, an
+invalid or oversized ssd, a missing or corrupt FMU, duplicate names, a bad step, time or
+parameter, a unit that cannot be converted, an SSP feature this master does not run) is an
+SSPError naming the archive and the member or element.
 """
 from __future__ import annotations
 
 import filecmp
-import hashlib
 import math
-import os
+import numbers
 import re
-import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 
-from fmpy.ssp.ssd import Component as SSDComponent, read_ssd, validate_tree
+from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
 from . import __version__
-from .system import Component, System, WiringError, model_description, resolved_connections
+from .master import checked_run, private_folder
+from .system import (Component, LinearTransformation, System, WiringError, check_sizes,
+                     checked_archive, inside_archive, model_description, read_member,
+                     resolved_connections, unpack)
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -45,6 +58,9 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 #: the Annotation type of the master's settings: FixedStepMaster stepSize, Sampling rate
 MASTER_ANNOTATION = "org.servo-fmu.cosim.master"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+SSD = "SystemStructure.ssd"
+#: an ssd (or ssv) larger than this is refused unread; ours are 5-20 kB
+MAX_XML_BYTES = 16 * 2**20
 
 #: unit symbol -> (factor to SI, SI base-unit exponents)
 _SI_UNITS = {
@@ -55,6 +71,9 @@ _SI_UNITS = {
     "N": (1.0, {"kg": 1, "m": 1, "s": -2}), "V": (1.0, {"kg": 1, "m": 2, "s": -3, "A": -1}),
 }
 _FACTOR = re.compile(r"([A-Za-z%]+|1)(-?\d+)?")
+_SYMBOL = re.compile(r"[A-Za-z%]+")
+#: no DTD, no entities, no network: an ssd is data
+_XML_PARSER = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
 
 
 class SSPError(WiringError):
@@ -112,9 +131,12 @@ def _typed_parameters(name: str, component: Component) -> list[tuple[str, object
         if variable not in settable:
             raise WiringError(f"{name}: no parameter {parameter!r}; parameters and inputs: "
                               f"{', '.join(v.name for v in settable)}")
+        if not isinstance(value, numbers.Real):
+            raise WiringError(f"{name}.{parameter} = {value!r}: allowed: a number "
+                              f"(the FMU declares it {variable.type})")
         if variable.type == "Real":
             typed.append((parameter, variable, float(value)))
-        elif variable.type == "Integer" and float(value).is_integer():
+        elif variable.type == "Integer" and float(value).is_integer() and -2**31 <= value < 2**31:
             typed.append((parameter, variable, int(value)))
         elif variable.type == "Boolean" and value in (0, 1):
             typed.append((parameter, variable, bool(value)))
@@ -157,12 +179,92 @@ def _resources(system: System) -> dict[str, str]:
     return sources
 
 
-def _parameter_set(name: str, component: Component):
+def _substituted(unit: str | None, substitution: dict[str, str]) -> str | None:
+    return None if unit is None else _SYMBOL.sub(lambda m: substitution.get(m.group(0), m.group(0)), unit)
+
+
+def _symbol_substitution(used: str, declared: str) -> dict[str, str] | None:
+    """declared symbol -> used symbol where ``used`` and ``declared`` are one unit written with
+    other symbols of the same dimensions (``m/s`` for ``mm/s``: {mm: m}); None otherwise."""
+    used_base, declared_base = si_base_unit(used), si_base_unit(declared)
+    if used_base is None or declared_base is None or used_base[1] != declared_base[1]:
+        return None
+    if _SYMBOL.sub("#", used) != _SYMBOL.sub("#", declared):
+        return None
+    pairs = {(d, u) for d, u in zip(_SYMBOL.findall(declared), _SYMBOL.findall(used)) if d != u}
+    substitution = dict(pairs)
+    if len(substitution) != len(pairs) or any(
+            si_base_unit(d)[1] != si_base_unit(u)[1] for d, u in substitution.items()):
+        return None
+    return substitution
+
+
+def _declared_units(system: System) -> dict[str, str | None]:
+    return {f"{name}.{v.name}": v.unit for name, component in system.components.items()
+            for v in model_description(component.fmu).modelVariables if v.type == "Real"}
+
+
+def _used_units(system: System) -> dict[str, dict[str, str]]:
+    """Component -> {declared unit symbol: the symbol its values are in, in this system}, for the
+    components fed (without a transformation) from an output in another unit of the same
+    dimension; propagated along connections until nothing changes. Raises WiringError where a
+    component would need two substitutions for one symbol."""
+    declared = _declared_units(system)
+    used: dict[str, dict[str, str]] = {name: {} for name in system.components}
+    for _ in range(len(system.components) + 1):
+        changed = False
+        for start, end in system.connections:
+            if end in system.transformations:
+                continue
+            start_unit = _substituted(declared[start], used[start.partition(".")[0]])
+            component = end.partition(".")[0]
+            end_unit = _substituted(declared[end], used[component])
+            if start_unit is None or end_unit is None or start_unit == end_unit:
+                continue
+            substitution = _symbol_substitution(start_unit, declared[end])
+            if substitution is None:
+                continue  # a unit the tool cannot convert: written as passed unchanged
+            for symbol, replacement in substitution.items():
+                if used[component].setdefault(symbol, replacement) != replacement:
+                    raise WiringError(f"{component}: its inputs are fed {symbol} as "
+                                      f"{used[component][symbol]} and as {replacement}; one "
+                                      "component can be exported in one unit per symbol only")
+                changed = True
+        if not changed:
+            return used
+    return used
+
+
+def _system_parameters(system: System, used: dict[str, dict[str, str]]) -> list[tuple[str, object, object]]:
+    """(hierarchical name, fmpy ModelVariable, value in the variable's declared unit) of every
+    parameter the archive sets: the system's values, and for a component exported in other units
+    (``_used_units``) also the start values of its Real parameters in a substituted unit (the
+    start values of its inputs are overwritten by their connections)."""
+    entries = []
+    for name, component in system.components.items():
+        typed = {parameter: (variable, value) for parameter, variable, value in _typed_parameters(name, component)}
+        substitution = used[name]
+        if substitution:
+            for variable in model_description(component.fmu).modelVariables:
+                if (variable.type == "Real" and variable.causality == "parameter"
+                        and variable.name not in typed and variable.unit
+                        and _substituted(variable.unit, substitution) != variable.unit):
+                    typed[variable.name] = (variable, float(variable.start))
+        for parameter, (variable, value) in typed.items():
+            if variable.type == "Real" and substitution and variable.unit:
+                in_use = _substituted(variable.unit, substitution)
+                if in_use != variable.unit:
+                    value = value * si_base_unit(in_use)[0] / si_base_unit(variable.unit)[0]
+            entries.append((f"{name}.{parameter}", variable, value))
+    return entries
+
+
+def _parameter_set(name: str, entries):
     parameter_set = etree.Element(_q("ssv", "ParameterSet"), version="1.0", name=name,
                                   nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]})
     parameters = etree.SubElement(parameter_set, _q("ssv", "Parameters"))
     units = set()
-    for parameter, variable, value in _typed_parameters(name, component):
+    for parameter, variable, value in entries:
         entry = etree.SubElement(etree.SubElement(parameters, _q("ssv", "Parameter"), name=parameter),
                                  _q("ssv", variable.type))
         if variable.type == "Real":
@@ -186,17 +288,33 @@ def _annotation(parent, tag: str, **attributes) -> None:
     etree.SubElement(annotation, _q("master", tag), attributes, nsmap={"master": NS["master"]})
 
 
-def system_structure(system: System, name: str, sources: dict[str, str]):
+def _linear_transformation(connection, factor: float, offset: float) -> None:
+    connection.set("suppressUnitConversion", "true")
+    transformation = etree.SubElement(connection, _q("ssc", "LinearTransformation"),
+                                      factor=_xs_double(float(factor)))
+    if offset:
+        transformation.set("offset", _xs_double(float(offset)))
+
+
+def system_structure(system: System, name: str, sources: dict[str, str], start_time: float,
+                     stop_time: float):
     """The SystemStructure.ssd of ``system`` (an lxml element), FMUs at ``sources`` (see
-    ``_resources``); validated against the SSP 1.0 schema."""
+    ``_resources``), DefaultExperiment start_time to stop_time; validated against the SSP 1.0
+    schema."""
     resolved_connections(system)  # a system the master would refuse is not exported either
+    used = _used_units(system)
+    declared = _declared_units(system)
     root = etree.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=name,
                          generationTool=f"servo-fmu {__version__}",
                          nsmap={p: NS[p] for p in ("ssd", "ssc", "ssv")})
     ssd_system = etree.SubElement(root, _q("ssd", "System"), name=name)
+    entries = _system_parameters(system, used)
+    if entries:
+        binding = etree.SubElement(etree.SubElement(ssd_system, _q("ssd", "ParameterBindings")),
+                                   _q("ssd", "ParameterBinding"))
+        etree.SubElement(binding, _q("ssd", "ParameterValues")).append(_parameter_set(name, entries))
     elements = etree.SubElement(ssd_system, _q("ssd", "Elements"))
     units: set[str] = set()
-    unit_of: dict[str, str | None] = {}
     for component_name, component in system.components.items():
         element = etree.SubElement(elements, _q("ssd", "Component"), name=component_name,
                                    source=sources[component_name], implementation="CoSimulation")
@@ -212,12 +330,6 @@ def system_structure(system: System, name: str, sources: dict[str, str]):
                     if variable.type == "Real" and variable.unit and si_base_unit(variable.unit):
                         typed.set("unit", variable.unit)
                         units.add(variable.unit)
-                unit_of[f"{component_name}.{variable.name}"] = variable.unit
-        if component.parameters:
-            binding = etree.SubElement(etree.SubElement(element, _q("ssd", "ParameterBindings")),
-                                       _q("ssd", "ParameterBinding"))
-            etree.SubElement(binding, _q("ssd", "ParameterValues")).append(
-                _parameter_set(component_name, component))
         if component.rate != 1:
             _annotation(element, "Sampling", rate=str(int(component.rate)))
     if system.connections:
@@ -228,144 +340,367 @@ def system_structure(system: System, name: str, sources: dict[str, str]):
             connection = etree.SubElement(connections, _q("ssd", "Connection"),
                                           startElement=start_element, startConnector=start_connector,
                                           endElement=end_element, endConnector=end_connector)
-            if unit_of[start] != unit_of[end]:
-                connection.set("suppressUnitConversion", "true")
+            if end in system.transformations:
+                if used[start_element] or used[end_element]:
+                    raise WiringError(f"connection {start} -> {end}: a transformation on a "
+                                      "component fed in other units than it declares cannot be "
+                                      "exported; convert the component's parameters instead")
+                transformation = system.transformations[end]
+                _linear_transformation(connection, transformation.factor, transformation.offset)
+                continue
+            start_unit = _substituted(declared[start], used[start_element])
+            end_unit = _substituted(declared[end], used[end_element])
+            if start_unit != end_unit and start_unit is not None and end_unit is not None:
+                _linear_transformation(connection, 1.0, 0.0)  # what the master does: unchanged
     units_element = _units_element(_q("ssd", "Units"), units)
     if units_element is not None:
         root.append(units_element)
-    _annotation(etree.SubElement(root, _q("ssd", "DefaultExperiment")), "FixedStepMaster",
-                stepSize=_xs_double(float(system.step)))
+    experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
+                                  startTime=_xs_double(start_time), stopTime=_xs_double(stop_time))
+    _annotation(experiment, "FixedStepMaster", stepSize=_xs_double(float(system.step)))
     validate_tree(root, "SystemStructureDescription.xsd")
     return root
 
 
-def export_ssp(system: System, path: str | Path, name: str | None = None) -> Path:
+def export_ssp(system: System, path: str | Path, name: str | None = None, *,
+               stop_time: float | None = None, start_time: float | None = None) -> Path:
     """Write ``system`` as an SSP archive at ``path``: SystemStructure.ssd and the FMUs.
 
     name: the ssd's and the system's name (default: the file name without ``.ssp``).
+    stop_time, start_time: the experiment's duration (s) for the DefaultExperiment; default
+        the system's own (``System.stop_time``, ``System.start_time``). A stop time is required:
+        without one, other tools run a duration of their own choosing.
     Returns the path. Raises WiringError for a system the master would refuse (unknown
-    component, variable or parameter, bad connection).
+    component, variable or parameter, bad connection, bad or missing start or stop time).
     """
     path = Path(path)
+    if stop_time is None and system.stop_time is None:
+        raise WiringError("export_ssp needs the experiment's stop time for the archive's "
+                          "DefaultExperiment: pass stop_time=... (s) or set System.stop_time")
+    start_time, stop_time, _ = checked_run(system, stop_time, start_time, 1, "ordered", [], path)
     sources = _resources(system)
-    root = system_structure(system, name or path.stem, sources)
-    members = {"SystemStructure.ssd": etree.tostring(root, xml_declaration=True, encoding="UTF-8",
-                                                     pretty_print=True),
+    root = system_structure(system, name or path.stem, sources, start_time, stop_time)
+    members = {SSD: etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True),
                **{source: Path(system.components[component].fmu).read_bytes()
                   for component, source in sources.items()}}
     with zipfile.ZipFile(path, "w") as archive:
         for member, data in members.items():
-            # a fixed time stamp: the same system gives the same bytes (and load_ssp's cache entry)
+            # a fixed time stamp: the same system gives the same bytes
             archive.writestr(zipfile.ZipInfo(member, date_time=(1980, 1, 1, 0, 0, 0)), data,
                              compress_type=zipfile.ZIP_DEFLATED)
     return path
 
 
-def _extracted(path: Path, cache_dir: Path) -> Path:
-    """The archive unpacked under cache_dir, keyed by its content: unpacked once, then reused."""
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    target = cache_dir / f"{path.stem}-{digest}"
-    if not target.is_dir():
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        partial = Path(tempfile.mkdtemp(prefix=".partial-", dir=cache_dir))
-        with zipfile.ZipFile(path) as archive:
-            archive.extractall(partial)
-        try:
-            os.rename(partial, target)
-        except OSError:  # another process unpacked the same archive first
-            shutil.rmtree(partial, ignore_errors=True)
-    return target
+def _element_text(element) -> str:
+    return etree.QName(element).localname + "".join(f" {k}={v!r}" for k, v in element.attrib.items())
 
 
-def _master_settings(path: Path) -> tuple[float | None, dict[str, int]]:
-    """The step (None if not stated) and the component rates of the MASTER_ANNOTATIONs
-    (fmpy's reader skips annotations)."""
-    with zipfile.ZipFile(path) as archive:
-        root = etree.fromstring(archive.read("SystemStructure.ssd"))
-    setting = f"ssd:Annotations/ssc:Annotation[@type='{MASTER_ANNOTATION}']/master:"
-    step = root.find(f"ssd:DefaultExperiment/{setting}FixedStepMaster", NS)
-    rates = {component.get("name"): int(sampling.get("rate"))
-             for component in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS)
-             for sampling in component.iterfind(f"{setting}Sampling", NS)}
-    return (None if step is None else float(step.get("stepSize"))), rates
+def _number(text: str | None, what: str, allowed: str, low: float | None = None,
+            finite: bool = True) -> float:
+    """``text`` as a float, or SSPError naming ``what`` and ``allowed``."""
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise SSPError(f"{what} = {text!r}: allowed: {allowed}") from None
+    if math.isnan(value) or (finite and math.isinf(value)) or (low is not None and not value > low):
+        raise SSPError(f"{what} = {text!r}: allowed: {allowed}")
+    return value
 
 
-_READ_VALUE = {"Real": float, "Integer": int, "Boolean": lambda text: text in ("true", "1")}
+def _unit_table(element, units: str = "ssd:Units") -> dict[str, tuple[float, float, dict[str, int]]]:
+    """Unit name -> (factor, offset, base-unit exponents) as the Units child ``units`` of
+    ``element`` (an ssd or a ParameterSet) defines them."""
+    table = {}
+    for unit in element.iterfind(f"{units}/ssc:Unit", NS):
+        base = unit.find("ssc:BaseUnit", NS)
+        attributes = dict(base.attrib) if base is not None else {}
+        factor = _number(attributes.pop("factor", "1"), f"unit {unit.get('name')!r}: factor",
+                         "a finite number other than 0")
+        offset = _number(attributes.pop("offset", "0"), f"unit {unit.get('name')!r}: offset",
+                         "a finite number")
+        if factor == 0:
+            raise SSPError(f"unit {unit.get('name')!r}: factor = 0: allowed: a finite number other than 0")
+        table[unit.get("name")] = (factor, offset, {k: int(v) for k, v in attributes.items() if int(v)})
+    return table
 
 
-def _parameters(path: Path, element) -> dict:
+def _conversion(source: str | None, target: str | None, units: dict, what: str) -> tuple[float, float]:
+    """(factor, offset) that converts a value in ``source`` to ``target`` (SSP's unit conversion
+    by the archive's Unit definitions, else ``_SI_UNITS``); (1, 0) where either has no unit."""
+    if source is None or target is None or source == target:
+        return 1.0, 0.0
+
+    def definition(unit):
+        if unit in units:
+            return units[unit]
+        base = si_base_unit(unit)
+        return None if base is None else (base[0], 0.0, base[1])
+
+    from_unit, to_unit = definition(source), definition(target)
+    if from_unit is None or to_unit is None:
+        unknown = source if from_unit is None else target
+        raise SSPError(f"{what}: unit {unknown!r} is neither defined in the archive nor known; "
+                       f"known: {', '.join(_SI_UNITS)}")
+    if from_unit[2] != to_unit[2]:
+        raise SSPError(f"{what}: {source} cannot be converted to {target} (other dimensions); "
+                       "allowed: units of one dimension, or suppressUnitConversion='true' with a "
+                       "LinearTransformation")
+    # SI value = factor * value + offset, both ways
+    return from_unit[0] / to_unit[0], (from_unit[1] - to_unit[1]) / to_unit[0]
+
+
+_READ_VALUE = {"Real": float, "Integer": int, "Boolean": lambda text: {"true": True, "1": True,
+                                                                          "false": False, "0": False}[text]}
+
+
+def _parameter_values(parameter_set, prefix: str, units: dict, what: str) -> dict[str, tuple]:
+    """Hierarchical name -> (type, value, unit, the unit definitions that apply) of a
+    ParameterSet element."""
+    _validated(parameter_set, "SystemStructureParameterValues.xsd", what)
+    set_units = {**units, **_unit_table(parameter_set, "ssv:Units")}
     values = {}
-    for binding in element.parameterBindings:
-        if binding.prefix or binding.parameterMapping or binding.sourceBase == "component":
-            raise SSPError(f"{path}: component {element.name!r}: parameter bindings with a prefix, a "
-                           "parameter mapping or sourceBase='component' are not supported")
-        for parameter_set in binding.parameterValues:
-            for parameter in parameter_set.parameters:
-                if parameter.type not in _READ_VALUE:
-                    raise SSPError(f"{path}: {element.name}.{parameter.name} is a {parameter.type} "
-                                   f"parameter; supported: {', '.join(_READ_VALUE)}")
-                values[parameter.name] = _READ_VALUE[parameter.type](parameter.value)
+    for parameter in parameter_set.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        name = prefix + parameter.get("name")
+        (typed,) = list(parameter)[:1] or [None]
+        kind = etree.QName(typed).localname if typed is not None else None
+        if kind not in _READ_VALUE:
+            raise SSPError(f"{what}: parameter {name!r} is a {kind} parameter; supported: "
+                           f"{', '.join(_READ_VALUE)}")
+        text = typed.get("value")
+        if kind == "Real":
+            value = _number(text, f"{what}: parameter {name}", "a number (INF allowed, not NaN)",
+                            finite=False)
+        else:
+            try:
+                value = _READ_VALUE[kind](text)
+            except (KeyError, ValueError, TypeError):
+                raise SSPError(f"{what}: parameter {name} = {text!r}: allowed: "
+                               f"{'an integer' if kind == 'Integer' else 'true or false'}") from None
+        if name in values:
+            raise SSPError(f"{what}: parameter {name!r} is set twice in one parameter set")
+        values[name] = (kind, value, typed.get("unit"), set_units)
     return values
 
 
+def _bindings(archive, element, prefix: str, units: dict, what: str) -> dict:
+    """The parameter values of an element's ParameterBindings (inline or a member of the
+    archive), hierarchical names (``prefix`` + name)."""
+    values = {}
+    for binding in element.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        if binding.find("ssd:ParameterMapping", NS) is not None or binding.get("sourceBase") == "component":
+            raise SSPError(f"{what}: a parameter binding with a ParameterMapping or "
+                           "sourceBase='component' is not supported")
+        kind = binding.get("type", "application/x-ssp-parameter-set")
+        if kind != "application/x-ssp-parameter-set":
+            raise SSPError(f"{what}: a parameter binding of type {kind!r}; supported: "
+                           "application/x-ssp-parameter-set")
+        inline = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+        if inline is None:
+            source = binding.get("source")
+            member = inside_archive(source or "")
+            if member is None or member not in archive.namelist():
+                raise SSPError(f"{what}: parameter binding source {source!r} is not a member of the "
+                               "archive; allowed: a path inside the archive, or inline ParameterValues")
+            check_sizes(archive, [member], what)
+            if archive.getinfo(member).file_size > MAX_XML_BYTES:
+                raise SSPError(f"{what}: member {member!r} is larger than {MAX_XML_BYTES} bytes")
+            inline = _parsed(read_member(archive, member, what), f"{what}: member {member!r}")
+        # later bindings take priority over earlier ones (SSP 1.0)
+        values.update(_parameter_values(inline, prefix + (binding.get("prefix") or ""), units, what))
+    return values
+
+
+def _parsed(data: bytes, what: str):
+    try:
+        root = etree.fromstring(data, _XML_PARSER)
+    except etree.XMLSyntaxError as error:
+        raise SSPError(f"{what} is not well-formed XML: {error}") from None
+    if root.getroottree().docinfo.doctype:
+        raise SSPError(f"{what} has a DOCTYPE (entity declarations); allowed: none, as SSP 1.0 uses none")
+    return root
+
+
+def _validated(root, schema: str, what: str) -> None:
+    try:
+        validate_tree(root, schema)
+    except Exception as error:  # fmpy raises a bare Exception for a schema violation
+        raise SSPError(f"{what}: {error}") from None
+
+
+def _master_setting(element, tag: str):
+    return element.find(f"ssd:Annotations/ssc:Annotation[@type='{MASTER_ANNOTATION}']/master:{tag}", NS)
+
+
 def load_ssp(path: str | Path, step: float | None = None, cache_dir: str | Path | None = None) -> System:
-    """The System of an SSP archive, its FMUs unpacked under ``cache_dir`` (default: a
-    ``cosim_ssp`` folder in the temporary directory), ready for ``simulate``.
+    """The System of an SSP archive, ready for ``simulate`` (which then runs the archive's own
+    DefaultExperiment unless given other times).
 
     step: the communication step (s); by default the one ``export_ssp`` wrote into the archive.
-    Component rates are read from their MASTER_ANNOTATION (1 where there is none).
-    Raises SSPError (a WiringError, so a ValueError) naming the archive and the problem: not an
-    archive, an invalid ssd, a missing FMU, a connection to an unknown component or variable,
-    an unknown parameter, or a feature this master does not run.
+    cache_dir: where to make the private folder the FMUs are unpacked into (default: the
+        temporary directory); a new folder for every call, never one found there.
+    Component rates are read from their MASTER_ANNOTATION (1 where there is none); connections
+    between units of one dimension are converted and LinearTransformations applied, both as
+    ``System.transformations``.
+    Raises SSPError (a WiringError, so a ValueError) naming the archive and the problem.
     """
     path = Path(path)
-    if not zipfile.is_zipfile(path):
-        raise SSPError(f"{path} is not an SSP archive (a ZIP file with SystemStructure.ssd)")
-    with zipfile.ZipFile(path) as archive:
-        members = set(archive.namelist())
-    if "SystemStructure.ssd" not in members:
-        raise SSPError(f"{path} has no SystemStructure.ssd; it holds: {', '.join(sorted(members))}")
+    if not path.is_file():
+        raise SSPError(f"{path} does not exist or is not a file")
     try:
-        ssd = read_ssd(str(path))
-    except Exception as error:  # fmpy raises a bare Exception for a schema violation
-        raise SSPError(f"{path}: {error}") from error
-    stated_step, rates = _master_settings(path)
-    directory = _extracted(path, Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "cosim_ssp")
-    components = {}
-    for element in ssd.system.elements:
-        if not isinstance(element, SSDComponent):
-            raise SSPError(f"{path}: element {element.name!r} is a {type(element).__name__}; only "
-                           "FMU components of one flat system are supported")
-        if (element.type or FMU_TYPE) != FMU_TYPE:
-            raise SSPError(f"{path}: component {element.name!r} has type {element.type!r}; "
+        with checked_archive(path, str(path)) as archive:
+            return _load(path, archive, step, cache_dir)
+    except SSPError:
+        raise
+    except WiringError as error:  # an ArchiveError names the archive already
+        message = str(error)
+        raise SSPError(message if message.startswith(str(path)) else f"{path}: {message}") from None
+
+
+def _load(path: Path, archive: zipfile.ZipFile, step: float | None, cache_dir) -> System:
+    names = set(archive.namelist())
+    if SSD not in names:
+        raise SSPError(f"{path} is not an SSP archive: it has no {SSD}; it holds: "
+                       f"{', '.join(sorted(names)[:20]) or 'nothing'}")
+    if archive.getinfo(SSD).file_size > MAX_XML_BYTES:
+        raise SSPError(f"{path}: {SSD} is {archive.getinfo(SSD).file_size} bytes; allowed: at most "
+                       f"{MAX_XML_BYTES}")
+    root = _parsed(read_member(archive, SSD, str(path)), f"{path}: {SSD}")
+    _validated(root, "SystemStructureDescription.xsd", f"{path}")
+    units = _unit_table(root)
+    ssd_system = root.find("ssd:System", NS)
+    if ssd_system.find("ssd:Connectors", NS) is not None:
+        raise SSPError(f"{path}: the system has connectors of its own; only a flat system of FMU "
+                       "components is supported")
+    parameters = _bindings(archive, ssd_system, "", units, f"{path}: system {ssd_system.get('name')!r}")
+
+    elements, sources = {}, {}
+    for element in ssd_system.iterfind("ssd:Elements/*", NS):
+        kind, name = etree.QName(element).localname, element.get("name")
+        if kind != "Component":
+            raise SSPError(f"{path}: element {name!r} is a {kind}; only FMU components of one flat "
+                           "system are supported")
+        if name in elements:
+            raise SSPError(f"{path}: two elements are named {name!r}; names must be unique")
+        if "." in name:
+            raise SSPError(f"{path}: component name {name!r} contains a dot; allowed: names without dots")
+        if (element.get("type") or FMU_TYPE) != FMU_TYPE:
+            raise SSPError(f"{path}: component {name!r} has type {element.get('type')!r}; "
                            f"supported: {FMU_TYPE}")
-        if element.source not in members:
-            fmus = sorted(m for m in members if m.endswith(".fmu"))
-            raise SSPError(f"{path}: component {element.name!r} has source {element.source!r}, which "
-                           f"is not in the archive; its FMUs: {', '.join(fmus) or 'none'}")
-        components[element.name] = Component(directory / element.source, _parameters(path, element),
-                                             rates.get(element.name, 1))
-    connections = []
-    for connection in ssd.system.connections:
-        text = (f"{connection.startElement}.{connection.startConnector} -> "
-                f"{connection.endElement}.{connection.endConnector}")
-        if connection.startElement is None or connection.endElement is None:
-            raise SSPError(f"{path}: connection {text} uses a connector of the system itself; only "
-                           "connections between components are supported")
-        if hasattr(connection, "linearTransformation"):
-            raise SSPError(f"{path}: connection {text} has a linear transformation, which this "
-                           "master does not apply")
-        connections.append((f"{connection.startElement}.{connection.startConnector}",
-                            f"{connection.endElement}.{connection.endConnector}"))
+        if element.get("implementation", "CoSimulation") not in ("CoSimulation", "any"):
+            raise SSPError(f"{path}: component {name!r} has implementation "
+                           f"{element.get('implementation')!r}; supported: CoSimulation")
+        member = inside_archive(element.get("source") or "")
+        if member is None or member not in names:
+            fmus = sorted(m for m in names if m.endswith(".fmu"))
+            problem = ("points outside the archive" if member is None else "is not in the archive")
+            raise SSPError(f"{path}: component {name!r} has source {element.get('source')!r}, which "
+                           f"{problem}; its FMUs: {', '.join(fmus) or 'none'}")
+        elements[name], sources[name] = element, member
+        parameters.update(_bindings(archive, element, f"{name}.", units, f"{path}: component {name!r}"))
+
+    # only the FMUs the ssd references are unpacked, each once, into a folder private to the process
+    folder = private_folder("cosim_ssp_", None if cache_dir is None else Path(cache_dir))
+    referenced = sorted(set(sources.values()))
+    check_sizes(archive, referenced, str(path))
+    unpack(path, folder / "archive", str(path), referenced)
+    fmus = {name: folder / "archive" / member for name, member in sources.items()}
+
+    components = {}
+    for name, element in elements.items():
+        what = f"{path}: component {name!r} (member {sources[name]!r})"
+        try:
+            variables = {v.name: v for v in model_description(fmus[name]).modelVariables}
+        except WiringError as error:
+            raise SSPError(f"{what}: {error}") from None
+        for connector in element.iterfind("ssd:Connectors/ssd:Connector", NS):
+            variable = variables.get(connector.get("name"))
+            if variable is None:
+                raise SSPError(f"{what}: connector {connector.get('name')!r} is no variable of its "
+                               f"FMU; its variables: {', '.join(variables)}")
+            real = connector.find("ssc:Real", NS)
+            if real is not None and real.get("unit") and real.get("unit") != variable.unit:
+                raise SSPError(f"{what}: connector {connector.get('name')!r} declares unit "
+                               f"{real.get('unit')!r} where its FMU declares {variable.unit!r}")
+        own = {key.partition(".")[2]: value for key, value in parameters.items()
+               if key.partition(".")[0] == name}
+        values = {}
+        for parameter, (kind, value, unit, set_units) in own.items():
+            variable = variables.get(parameter)
+            if variable is None or variable.causality not in ("parameter", "input"):
+                settable = [v.name for v in variables.values() if v.causality in ("parameter", "input")]
+                raise SSPError(f"{what}: no parameter {parameter!r}; parameters and inputs: "
+                               f"{', '.join(settable)}")
+            if kind == "Real" and unit:
+                factor, offset = _conversion(unit, variable.unit, set_units, f"{what}: parameter {parameter}")
+                value = factor * value + offset
+            values[parameter] = value
+        sampling = _master_setting(element, "Sampling")
+        rate = 1
+        if sampling is not None:
+            text = sampling.get("rate")
+            if not (text or "").isdigit() or int(text) < 1:
+                raise SSPError(f"{path}: component {name!r}: Sampling rate = {text!r}; allowed: an "
+                               "integer >= 1 (steps)")
+            rate = int(text)
+        components[name] = Component(fmus[name], values, rate)
+    strangers = sorted(key for key in parameters if key.partition(".")[0] not in elements)
+    if strangers:
+        raise SSPError(f"{path}: parameters {', '.join(strangers)} name no component; components: "
+                       f"{', '.join(elements)}")
+
+    connections, transformations = [], {}
+    declared = {f"{name}.{v.name}": v.unit for name in elements
+                for v in model_description(fmus[name]).modelVariables}
+    for connection in ssd_system.iterfind("ssd:Connections/ssd:Connection", NS):
+        start = f"{connection.get('startElement')}.{connection.get('startConnector')}"
+        end = f"{connection.get('endElement')}.{connection.get('endConnector')}"
+        what = f"{path}: connection {start} -> {end}"
+        if connection.get("startElement") is None or connection.get("endElement") is None:
+            raise SSPError(f"{what} uses a connector of the system itself; only connections "
+                           "between components are supported")
+        choice = [child for child in connection if etree.QName(child).namespace == NS["ssc"]]
+        if choice and etree.QName(choice[0]).localname != "LinearTransformation":
+            raise SSPError(f"{what} has a {etree.QName(choice[0]).localname}; supported: "
+                           "LinearTransformation")
+        if start in declared and end in declared:
+            factor, offset = (1.0, 0.0) if connection.get("suppressUnitConversion") in ("true", "1") else \
+                _conversion(declared[start], declared[end], units, what)
+        else:
+            factor, offset = 1.0, 0.0  # resolved_connections names the unknown variable below
+        if choice:
+            linear = choice[0]
+            scale = _number(linear.get("factor", "1"), f"{what}: LinearTransformation factor", "a finite number")
+            shift = _number(linear.get("offset", "0"), f"{what}: LinearTransformation offset", "a finite number")
+            factor, offset = scale * factor, scale * offset + shift
+        connections.append((start, end))
+        if (factor, offset) != (1.0, 0.0):
+            transformations[end] = LinearTransformation(factor, offset)
+
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    start_time, stop_time, stated_step = 0.0, None, None
+    if experiment is not None:
+        if experiment.get("startTime") is not None:
+            start_time = _number(experiment.get("startTime"), f"{path}: DefaultExperiment startTime",
+                                 "a finite number of seconds")
+        if experiment.get("stopTime") is not None:
+            stop_time = _number(experiment.get("stopTime"), f"{path}: DefaultExperiment stopTime",
+                                f"a finite number of seconds > startTime = {start_time!r}", low=start_time)
+        fixed_step = _master_setting(experiment, "FixedStepMaster")
+        if fixed_step is not None:
+            stated_step = _number(fixed_step.get("stepSize"), f"{path}: {MASTER_ANNOTATION} stepSize",
+                                  "a finite number of seconds > 0", low=0.0)
     step = step if step is not None else stated_step
     if step is None:
         raise SSPError(f"{path} states no communication step (no {MASTER_ANNOTATION} annotation): "
                        "pass step=... in s")
-    system = System(components, connections, step=step)
+    system = System(components, connections, step=step, transformations=transformations,
+                    start_time=start_time, stop_time=stop_time)
     try:
         resolved_connections(system)
         for name, component in components.items():
             _typed_parameters(name, component)
+        if stop_time is not None:
+            checked_run(system, None, None, 1, "ordered", [], path)
     except WiringError as error:
-        raise SSPError(f"{path}: {error}") from error
+        raise SSPError(f"{path}: {error}") from None
     return system
