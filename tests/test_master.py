@@ -1,12 +1,20 @@
 """The master: feedthrough ordering equals the discrete loop in numpy; wiring errors; cleanup."""
 from __future__ import annotations
 
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from cosim.master import SimulationError, simulate
 from cosim.numpy_loops import repetitive_loop
-from cosim.system import Component, System, WiringError, evaluation_order
+from cosim.system import Component, LinearTransformation, System, WiringError, evaluation_order
 
 
 def rc_loop(fmu_dir, **controller):
@@ -195,3 +203,112 @@ def test_rates_without_a_small_common_multiple_are_refused(fmu_dir):
                      "ctrl": Component(fmu_dir / "LQController.fmu", rate=1009)}, [("ref.r", "ctrl.r")])
     with pytest.raises(WiringError, match=r"least common multiple is at most 10000"):
         simulate(system, 0.1)
+
+
+# Bad arguments: refused before any FMU is instantiated, one line naming the argument and range
+
+
+@pytest.mark.parametrize("step, arguments, message", [
+    (3e-3, {"stop_time": 0.05}, r"stop_time = 0.05 s is not a whole number of steps of 0.003 s after "
+                                r"start_time = 0.0 s; allowed: start_time \+ k \* step, nearest 0.048, 0.051 s"),
+    (float("inf"), {"stop_time": 1.0}, r"step = inf: allowed: a finite number of seconds > 0"),
+    (0.0, {"stop_time": 1.0}, r"step = 0.0 s: allowed: a finite number of seconds > 0"),
+    (float("nan"), {"stop_time": 1.0}, r"step = nan: allowed"),
+    (1e-3, {"stop_time": float("inf")}, r"stop_time = inf: allowed: a finite number of seconds > start_time"),
+    (1e-3, {"stop_time": float("nan")}, r"stop_time = nan: allowed"),
+    (1e-3, {"stop_time": "1"}, r"stop_time = '1': allowed"),
+    (1e-3, {"stop_time": 1.0, "start_time": 2.0}, r"stop_time = 1.0 s must be greater than start_time = 2.0 s"),
+    (1e-3, {"stop_time": 1e7}, r"is 1e\+10 steps of 0.001 s; allowed: at most 1000000000 steps"),
+    (1e-3, {"stop_time": 1e5}, r"would keep .* values in memory; allowed: at most 100000000"),
+    (1e-3, {"stop_time": 1.0, "output_interval": 0}, r"output_interval = 0: must be an integer >= 1"),
+    (1e-3, {"stop_time": 1.0, "output_interval": True}, r"output_interval = True: must be an integer"),
+    (1e-3, {"stop_time": 1.0, "output_interval": 2.5}, r"output_interval = 2.5: must be an integer"),
+    (1e-3, {"stop_time": 1.0, "algorithm": "gauss"}, r"algorithm = 'gauss': must be one of ordered, jacobi"),
+    (1e-3, {"stop_time": 1.0, "record": "plant.x1"}, r"record = 'plant.x1': must be a list"),
+    (1e-3, {}, r"stop_time is not given and the system states none"),
+])
+def test_a_bad_argument_is_refused_before_any_work(fmu_dir, monkeypatch, step, arguments, message):
+    import cosim.master as master
+
+    def no_instances(*args, **kwargs):
+        raise AssertionError("an FMU was instantiated for a run that should have been refused")
+
+    monkeypatch.setattr(master, "Instance", no_instances)
+    system = replace(rc_loop(fmu_dir), step=step)
+    with pytest.raises(WiringError, match=message) as refused:
+        simulate(system, **arguments)
+    assert "\n" not in str(refused.value)
+
+
+def test_a_stop_time_of_whole_steps_ends_exactly_there(fmu_dir):
+    result = simulate(replace(rc_loop(fmu_dir), step=3e-3), 0.051)
+    assert len(result.time) == 18 and result.time[-1] == pytest.approx(0.051, abs=1e-15)
+
+
+def test_the_systems_own_experiment_is_the_default(fmu_dir):
+    result = simulate(replace(rc_loop(fmu_dir), start_time=0.5, stop_time=0.6))
+    assert result.time[0] == 0.5 and len(result.time) == 101
+
+
+def test_a_corrupt_fmu_file_is_named(fmu_dir, tmp_path):
+    corrupt = tmp_path / "Broken.fmu"
+    corrupt.write_bytes(b"PK\x03\x04 but no archive")
+    system = rc_loop(fmu_dir).replace("ctrl", Component(corrupt))
+    with pytest.raises(WiringError, match=rf"FMU file {re.escape(str(corrupt))} is not a ZIP archive"):
+        simulate(system, 0.01)
+
+
+def test_a_transformation_scales_what_the_connection_carries(fmu_dir):
+    system = System({"ref": Component(fmu_dir / "PeriodicReference.fmu"),
+                     "ctrl": Component(fmu_dir / "LQController.fmu", {"Nbar": 2.0})},
+                    [("ref.r", "ctrl.r")], transformations={"ctrl.r": LinearTransformation(1000.0, -1.0)})
+    result = simulate(system, 0.1)
+    np.testing.assert_allclose(result["ctrl.u"], 2.0 * (1000.0 * result["ref.r"] - 1.0), rtol=1e-14)
+    with pytest.raises(WiringError, match=r"transformation on 'ctrl.x1': no connection ends there"):
+        simulate(replace(system, transformations={"ctrl.x1": LinearTransformation(2.0)}), 0.1)
+
+
+SIGTERM_PROBE = """
+import sys
+from pathlib import Path
+import cosim.master as master
+from cosim.master import simulate
+from cosim.system import Component, System
+
+fmus = Path(sys.argv[1])
+original_close = master.Instance.close
+def close(instance):
+    freed = instance.component is not None
+    original_close(instance)
+    print("freed", instance.name, freed, flush=True)
+master.Instance.close = close
+system = System({"ref": Component(fmus / "PeriodicReference.fmu"),
+                 "ctrl": Component(fmus / "RepetitiveController.fmu"),
+                 "plant": Component(fmus / "TwoMassPlant.fmu")},
+                [("ref.r", "ctrl.r"), ("plant.x1", "ctrl.y"), ("ctrl.u", "plant.u")])
+simulate(system, 0.001)
+print("unpacked", master._EXTRACTED._root, flush=True)
+simulate(system, 1e5, sink=Path(sys.argv[2]), record=["plant.x1"])
+print("the run was not interrupted", flush=True)
+"""
+
+
+def test_sigterm_frees_every_instance_and_removes_the_unpacked_fmus(fmu_dir, tmp_path):
+    probe = subprocess.Popen([sys.executable, "-c", SIGTERM_PROBE, str(fmu_dir), str(tmp_path / "x1.csv")],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = [probe.stdout.readline() for _ in range(4)]  # three freed, then the folder
+        unpacked = Path(lines[3].split(" ", 1)[1].strip())
+        assert unpacked.is_dir()
+        deadline = time.monotonic() + 30
+        while not (tmp_path / "x1.csv").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.3)  # inside the stepping loop
+        probe.send_signal(signal.SIGTERM)
+        out, err = probe.communicate(timeout=30)
+    finally:
+        probe.kill()
+    assert probe.returncode == 143, err  # the exit status of SIGTERM, not a crash
+    assert sorted(out.split("\n")[:3]) == ["freed ctrl True", "freed plant True", "freed ref True"]
+    assert "the run was not interrupted" not in out
+    assert not unpacked.exists()

@@ -114,10 +114,15 @@ def checked_archive(path: Path, what: str, limits: ArchiveLimits = LIMITS) -> zi
     if len(infos) > limits.members:
         archive.close()
         raise ArchiveError(f"{what} has {len(infos)} members; allowed: at most {limits.members}")
+    seen = set()
     for info in infos:
         if inside_archive(info.filename) is None:
             archive.close()
             raise ArchiveError(f"{what}: member name {info.filename!r} points outside the archive")
+        if info.filename in seen:  # tools differ in which of the two they read
+            archive.close()
+            raise ArchiveError(f"{what}: member name {info.filename!r} occurs twice")
+        seen.add(info.filename)
     return archive
 
 
