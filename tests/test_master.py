@@ -312,3 +312,17 @@ def test_sigterm_frees_every_instance_and_removes_the_unpacked_fmus(fmu_dir, tmp
     assert sorted(out.split("\n")[:3]) == ["freed ctrl True", "freed plant True", "freed ref True"]
     assert "the run was not interrupted" not in out
     assert not unpacked.exists()
+
+
+def test_an_output_that_overflows_is_refused_naming_it_not_returned(fmu_dir, tmp_path):
+    # 1e308 * r is finite; the controller's u = Nbar * r overflows to inf without failing its call
+    system = System({"ref": Component(fmu_dir / "PeriodicReference.fmu"),
+                     "ctrl": Component(fmu_dir / "LQController.fmu", {"Nbar": 2.0})},
+                    [("ref.r", "ctrl.r")], transformations={"ctrl.r": LinearTransformation(1e308)})
+    first = simulate(system, 0.1)["ctrl.u"]  # r < 0.9 until then: u finite
+    assert np.all(np.isfinite(first))
+    with pytest.raises(SimulationError, match=r"ctrl: fmi2GetReal\(u\) returned Error at t = 0.1\d* s: "
+                                              r"ctrl.u = inf is not finite"):
+        simulate(system, 0.5)
+    with pytest.raises(SimulationError, match=r"ctrl.u = inf is not finite"):
+        simulate(system, 0.5, sink=tmp_path / "rows.csv")

@@ -485,12 +485,17 @@ def _timed(function, seconds: dict, key: str):
 
 
 class _Recorder:
-    """Rows kept in memory, or streamed to a CSV file in blocks."""
+    """Rows kept in memory, or streamed to a CSV file in blocks; refused if not finite.
+
+    An output read as inf or NaN (an FMU whose output overflowed without failing its call) is a
+    SimulationError naming the output and the time, never part of a result: streamed blocks are
+    checked before they are written, the rows kept in memory when the run ends (``finish``).
+    """
 
     BLOCK = 4096
 
-    def __init__(self, names: list[str], rows: int, sink: Path | None):
-        self.names, self.sink = names, sink
+    def __init__(self, names: list[str], rows: int, sink: Path | None, time_of):
+        self.names, self.sink, self.time_of = names, sink, time_of
         self.count = 0
         if sink is None:
             self.rows = np.empty((rows, len(names)))
@@ -506,15 +511,32 @@ class _Recorder:
             self.rows[self.count % self.BLOCK, 0] = t
             self.rows[self.count % self.BLOCK, 1:] = row
             if self.count % self.BLOCK == self.BLOCK - 1:
+                self._check(self.rows, self.count - self.BLOCK + 1)
                 np.savetxt(self.file, self.rows, delimiter=",", fmt="%.17g")
         self.count += 1
 
-    def close(self) -> np.ndarray:
+    def _check(self, rows: np.ndarray, first: int) -> None:
+        bad = np.argwhere(~np.isfinite(rows))
+        if bad.size:
+            row, column = bad[0]
+            name = self.names[column]
+            component, _, variable = name.partition(".")
+            raise SimulationError(component, f"fmi2GetReal({variable})", self.time_of(first + row), 3,
+                                  [f"{name} = {rows[row, column]} is not finite"])
+
+    def finish(self) -> np.ndarray:
+        """Check the rows not yet checked and return those kept in memory."""
         if self.sink is None:
+            self._check(self.rows[: self.count], 0)
             return self.rows[: self.count]
-        np.savetxt(self.file, self.rows[: self.count % self.BLOCK], delimiter=",", fmt="%.17g")
-        self.file.close()
+        remainder = self.rows[: self.count % self.BLOCK]
+        self._check(remainder, self.count - len(remainder))
+        np.savetxt(self.file, remainder, delimiter=",", fmt="%.17g")
         return np.empty((0, len(self.names) - 1))
+
+    def close(self) -> None:
+        if self.sink is not None:
+            self.file.close()
 
 
 def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
@@ -528,7 +550,8 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     recorded_names = [names[i] for i in columns]
     every_output = np.array_equal(columns, np.arange(len(names)))
     recorder = _Recorder(recorded_names if sink is None else ["time", *recorded_names],
-                         n_steps // output_interval + 1, None if sink is None else Path(sink))
+                         n_steps // output_interval + 1, None if sink is None else Path(sink),
+                         lambda row: start_time + row * output_interval * h)
     seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
 
     def wrap(function, instance, kind):
@@ -566,8 +589,9 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
                 if status:
                     instance.time = t
                     instance.check("fmi2DoStep", status)
+        rows = recorder.finish()
     finally:
-        rows = recorder.close()
+        recorder.close()
     wall = clock.perf_counter() - started
     # streamed rows carry their own time column; keeping a time array would grow with the run
     time = start_time + h * np.arange(0, n_steps + 1, output_interval) if sink is None else np.empty(0)
