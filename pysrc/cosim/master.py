@@ -362,6 +362,13 @@ MAX_KEPT_VALUES = 10**8  # recorded numbers held in memory (800 MB); beyond, str
 WHOLE_STEPS_TOLERANCE = 1e-9
 
 
+def on_grid(time: float, step: float = 1e-3, start_time: float = 0.0) -> float:
+    """The communication point nearest to ``time`` (s): a stop time ``simulate`` accepts, for a
+    duration computed from the model (a path's length over its feedrate) that falls between two
+    points. ``simulate(system, on_grid(path_duration("circle")))`` ends at 6.283 s."""
+    return start_time + round((time - start_time) / step) * step
+
+
 def _real(name: str, value, allowed: str) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         raise WiringError(f"{name} = {value!r}: allowed: {allowed}")

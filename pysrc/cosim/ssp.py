@@ -385,9 +385,10 @@ def export_ssp(system: System, path: str | Path, name: str | None = None, *,
                   for component, source in sources.items()}}
     with zipfile.ZipFile(path, "w") as archive:
         for member, data in members.items():
-            # a fixed time stamp: the same system gives the same bytes
+            # a fixed time stamp: the same system gives the same bytes; an FMU is a ZIP already
             archive.writestr(zipfile.ZipInfo(member, date_time=(1980, 1, 1, 0, 0, 0)), data,
-                             compress_type=zipfile.ZIP_DEFLATED)
+                             compress_type=zipfile.ZIP_STORED if member.endswith(".fmu")
+                             else zipfile.ZIP_DEFLATED)
     return path
 
 
