@@ -6,7 +6,7 @@ with its own exception type (SSPError, WiringError, SimulationError) and a messa
 offending thing, or it runs and every recorded value is finite. A traceback of anything else
 (BadZipFile, KeyError, ValueError, OverflowError, ...) fails the probe.
 
-The bounded profile (derandomised, a few dozen probes, about 15 s) runs in the default test
+The bounded profile (derandomised, 60 probes, about 6 s) runs in the default test
 command; ``FAULT_CAMPAIGN=full python -m pytest -m slow tests/test_fault_campaign_ssp_master.py``
 runs the long one (random, 400 probes per property).
 """

@@ -408,3 +408,28 @@ def test_connections_are_converted_by_the_archives_own_unit_definitions(rc_archi
     result = simulate(loaded, 0.01)
     np.testing.assert_allclose(result["ctrl.e"], result["ref.r"] - (2.0 * result["plant.x1"] + 0.5),
                                atol=1e-12)
+
+
+def test_parameter_sets_of_other_tools_are_applied_in_their_units(pd_archive, tmp_path):
+    """A tool's archive: the system's set in a .ssv member, a component's own set with bare
+    names, a value in another unit of the FMU's dimension (mm for a variable in m)."""
+    def moved(text):
+        start = text.index("<ssd:ParameterBindings>")
+        end = text.index("</ssd:ParameterBindings>") + len("</ssd:ParameterBindings>")
+        own = ('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+               '<ssv:ParameterSet version="1.0" name="plant"><ssv:Parameters>'
+               '<ssv:Parameter name="x1_start"><ssv:Real value="5" unit="mm"/></ssv:Parameter>'
+               '</ssv:Parameters><ssv:Units><ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/>'
+               '</ssc:Unit></ssv:Units></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>'
+               '</ssd:ParameterBindings>')
+        text = (text[:start] + '<ssd:ParameterBindings><ssd:ParameterBinding source="resources/pd.ssv"/>'
+                '</ssd:ParameterBindings>' + text[end:])
+        plant = text.index('source="resources/TwoMassPlant.fmu"')
+        connectors_end = text.index("</ssd:Connectors>", plant) + len("</ssd:Connectors>")
+        return text[:connectors_end] + own + text[connectors_end:]
+
+    ssv = etree.tostring(ssd_root(pd_archive).find(".//ssv:ParameterSet", NS))
+    members = {**members_of(rewritten(pd_archive, tmp_path / "moved.ssp", ssd=moved)), "resources/pd.ssv": ssv}
+    loaded = load_ssp(archive_with(tmp_path / "tool.ssp", members), cache_dir=tmp_path / "cache")
+    assert loaded.components["ctrl"].parameters == {"repetitive": False}
+    assert loaded.components["plant"].parameters == {"x1_start": pytest.approx(0.005, rel=1e-15)}

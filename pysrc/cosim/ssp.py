@@ -47,8 +47,8 @@ from lxml import etree
 
 from . import __version__
 from .master import checked_run, private_folder
-from .system import (Component, LinearTransformation, System, WiringError, check_sizes,
-                     checked_archive, inside_archive, model_description, read_member,
+from .system import (Component, LinearTransformation, System, WiringError, checked_archive,
+                     inside_archive, model_description, read_member,
                      resolved_connections, unpack)
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -247,7 +247,7 @@ def _system_parameters(system: System, used: dict[str, dict[str, str]]) -> list[
         if substitution:
             for variable in model_description(component.fmu).modelVariables:
                 if (variable.type == "Real" and variable.causality == "parameter"
-                        and variable.name not in typed and variable.unit
+                        and variable.name not in typed and variable.unit and variable.start is not None
                         and _substituted(variable.unit, substitution) != variable.unit):
                     typed[variable.name] = (variable, float(variable.start))
         for parameter, (variable, value) in typed.items():
@@ -392,10 +392,6 @@ def export_ssp(system: System, path: str | Path, name: str | None = None, *,
     return path
 
 
-def _element_text(element) -> str:
-    return etree.QName(element).localname + "".join(f" {k}={v!r}" for k, v in element.attrib.items())
-
-
 def _number(text: str | None, what: str, allowed: str, low: float | None = None,
             finite: bool = True) -> float:
     """``text`` as a float, or SSPError naming ``what`` and ``allowed``."""
@@ -502,7 +498,6 @@ def _bindings(archive, element, prefix: str, units: dict, what: str) -> dict:
             if member is None or member not in archive.namelist():
                 raise SSPError(f"{what}: parameter binding source {source!r} is not a member of the "
                                "archive; allowed: a path inside the archive, or inline ParameterValues")
-            check_sizes(archive, [member], what)
             if archive.getinfo(member).file_size > MAX_XML_BYTES:
                 raise SSPError(f"{what}: member {member!r} is larger than {MAX_XML_BYTES} bytes")
             inline = _parsed(read_member(archive, member, what), f"{what}: member {member!r}")
@@ -550,9 +545,7 @@ def load_ssp(path: str | Path, step: float | None = None, cache_dir: str | Path 
     try:
         with checked_archive(path, str(path)) as archive:
             return _load(path, archive, step, cache_dir)
-    except SSPError:
-        raise
-    except WiringError as error:  # an ArchiveError names the archive already
+    except WiringError as error:  # SSPError, ArchiveError: some name the archive already
         message = str(error)
         raise SSPError(message if message.startswith(str(path)) else f"{path}: {message}") from None
 
@@ -601,9 +594,7 @@ def _load(path: Path, archive: zipfile.ZipFile, step: float | None, cache_dir) -
 
     # only the FMUs the ssd references are unpacked, each once, into a folder private to the process
     folder = private_folder("cosim_ssp_", None if cache_dir is None else Path(cache_dir))
-    referenced = sorted(set(sources.values()))
-    check_sizes(archive, referenced, str(path))
-    unpack(path, folder / "archive", str(path), referenced)
+    unpack(path, folder / "archive", str(path), sorted(set(sources.values())))
     fmus = {name: folder / "archive" / member for name, member in sources.items()}
 
     components = {}
