@@ -1,6 +1,8 @@
 """Every experiment's system exports to SSP and loads back into the master with identical results."""
 from __future__ import annotations
 
+import io
+import os
 import re
 import shutil
 import zipfile
@@ -18,7 +20,8 @@ from cosim.loops_contour import ccc_loop, uncoupled_loop
 from cosim.loops_pid import pid_gains, shaped_pid_loop
 from cosim.master import simulate
 from cosim.ssp import NS, SSPError, export_ssp, load_ssp
-from cosim.system import Component, LinearTransformation, System, WiringError
+from cosim.system import (ArchiveError, ArchiveLimits, Component, LinearTransformation, System,
+                          WiringError, check_sizes)
 
 RUN_S = 1.5
 
@@ -339,11 +342,11 @@ def test_a_source_outside_the_archive_is_refused(rc_archive, tmp_path, source, p
 
 def test_a_zip_bomb_is_refused_before_it_inflates(rc_archive, tmp_path):
     members = members_of(rc_archive)
-    members["resources/TwoMassPlant.fmu"] = bytes(300 * 2**20)  # 300 MiB of zeros, 0.3 MB packed
+    members["resources/TwoMassPlant.fmu"] = bytes(40 * 2**20)  # 40 MiB of zeros, 40 kB packed
     bomb = archive_with(tmp_path / "bomb.ssp", members)
     assert bomb.stat().st_size < 2 * 2**20
     with pytest.raises(SSPError, match=r"bomb.ssp: member 'resources/TwoMassPlant.fmu' inflates "
-                                       r"\d+:1 to 314572800 bytes; allowed: at most 100:1"):
+                                       r"\d+:1 to 41943040 bytes; allowed: at most 100:1"):
         load_ssp(bomb, cache_dir=tmp_path / "cache")
     assert not list((tmp_path / "cache").rglob("TwoMassPlant.fmu"))
 
@@ -433,3 +436,29 @@ def test_parameter_sets_of_other_tools_are_applied_in_their_units(pd_archive, tm
     loaded = load_ssp(archive_with(tmp_path / "tool.ssp", members), cache_dir=tmp_path / "cache")
     assert loaded.components["ctrl"].parameters == {"repetitive": False}
     assert loaded.components["plant"].parameters == {"x1_start": pytest.approx(0.005, rel=1e-15)}
+
+
+def test_an_fmu_holding_a_zip_bomb_is_refused_at_load(rc_archive, tmp_path):
+    members = members_of(rc_archive)
+    with zipfile.ZipFile(io.BytesIO(members["resources/TwoMassPlant.fmu"])) as original:
+        inner = {name: original.read(name) for name in original.namelist()}
+    inner["binaries/linux64/TwoMassPlant.so"] = bytes(40 * 2**20)
+    bombed = io.BytesIO()
+    with zipfile.ZipFile(bombed, "w", zipfile.ZIP_DEFLATED) as fmu_file:
+        for name, data in inner.items():
+            fmu_file.writestr(name, data)
+    members["resources/TwoMassPlant.fmu"] = bombed.getvalue()
+    with pytest.raises(SSPError, match=r"inner.ssp: component 'plant' \(member 'resources/TwoMassPlant.fmu'\): "
+                                       r"FMU 'resources/TwoMassPlant.fmu': member 'binaries/linux64/"
+                                       r"TwoMassPlant.so' inflates \d+:1"):
+        load_ssp(archive_with(tmp_path / "inner.ssp", members), cache_dir=tmp_path / "cache")
+
+
+def test_members_that_unpack_to_more_than_the_limit_are_refused_unread(tmp_path):
+    """The total limit, with a small one: members that do not compress well, together too big."""
+    path = archive_with(tmp_path / "big.zip", {f"m{i}": os.urandom(600) for i in range(3)})
+    with zipfile.ZipFile(path) as archive:
+        check_sizes(archive, ["m0"], "big.zip", ArchiveLimits(total_bytes=1000))
+        with pytest.raises(ArchiveError, match=r"big.zip: members unpack to more than 1000 bytes "
+                                               r"\(at 'm1'\); allowed: at most 1000 bytes"):
+            check_sizes(archive, ["m0", "m1", "m2"], "big.zip", ArchiveLimits(total_bytes=1000))

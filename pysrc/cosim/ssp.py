@@ -47,8 +47,8 @@ from lxml import etree
 
 from . import __version__
 from .master import checked_run, private_folder
-from .system import (Component, LinearTransformation, System, WiringError, checked_archive,
-                     inside_archive, model_description, read_member,
+from .system import (Component, LinearTransformation, System, WiringError, check_sizes,
+                     checked_archive, inside_archive, model_description, read_member,
                      resolved_connections, unpack)
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -602,6 +602,8 @@ def _load(path: Path, archive: zipfile.ZipFile, step: float | None, cache_dir) -
         what = f"{path}: component {name!r} (member {sources[name]!r})"
         try:
             variables = {v.name: v for v in model_description(fmus[name]).modelVariables}
+            with checked_archive(fmus[name], f"FMU {sources[name]!r}") as fmu:  # the master unpacks
+                check_sizes(fmu, fmu.namelist(), f"FMU {sources[name]!r}")   # it all at run time
         except WiringError as error:
             raise SSPError(f"{what}: {error}") from None
         for connector in element.iterfind("ssd:Connectors/ssd:Connector", NS):
