@@ -381,10 +381,9 @@ def _integer(name: str, value) -> int:
     return int(value)
 
 
-def checked_run(system: System, stop_time, start_time, output_interval, algorithm, record,
-                sink) -> tuple[float, float, int]:
-    """(start, stop, number of steps) of a run, every argument checked before any work: each
-    error names the argument and what it may be."""
+def checked_times(system: System, stop_time=None, start_time=None) -> tuple[float, float, int]:
+    """(start, stop, number of steps) of a run of ``system`` (times default to the system's
+    own), checked: each error names the argument and what it may be."""
     step = _real("step", system.step, "a finite number of seconds > 0")
     if not step > 0:
         raise WiringError(f"step = {step!r} s: allowed: a finite number of seconds > 0")
@@ -410,6 +409,15 @@ def checked_run(system: System, stop_time, start_time, output_interval, algorith
         raise WiringError(f"stop_time = {stop!r} s is not a whole number of steps of {step!r} s "
                           f"after start_time = {start!r} s; allowed: start_time + k * step, "
                           f"nearest {nearest} s")
+    for name, component in system.components.items():
+        _integer(f"{name}: rate", component.rate)
+    return start, stop, n_steps
+
+
+def _checked_run(system: System, stop_time, start_time, output_interval, algorithm, record,
+                 sink) -> tuple[float, float, int]:
+    """``checked_times`` and every other argument of ``simulate``, before any work."""
+    start, stop, n_steps = checked_times(system, stop_time, start_time)
     if algorithm not in ALGORITHMS:
         raise WiringError(f"algorithm = {algorithm!r}: must be one of {', '.join(ALGORITHMS)}")
     interval = _integer("output_interval", output_interval)
@@ -422,8 +430,6 @@ def checked_run(system: System, stop_time, start_time, output_interval, algorith
             raise WiringError(f"the run would keep {kept} values in memory; allowed: at most "
                               f"{MAX_KEPT_VALUES}: record fewer outputs, raise output_interval "
                               "or stream the rows to a file with sink=")
-    for name, component in system.components.items():
-        _integer(f"{name}: rate", component.rate)
     return start, stop, n_steps
 
 
@@ -451,8 +457,8 @@ def simulate(system: System, stop_time: float | None = None, start_time: float |
     Returns a Result; raises WiringError for a bad system or argument (before any FMU is
     instantiated) and SimulationError when an FMU refuses a call.
     """
-    start_time, stop_time, n_steps = checked_run(system, stop_time, start_time, output_interval,
-                                                 algorithm, record, sink)
+    start_time, stop_time, n_steps = _checked_run(system, stop_time, start_time, output_interval,
+                                                  algorithm, record, sink)
     rates = {name: component.rate for name, component in system.components.items()}
     period = math.lcm(*rates.values())
     if period > MAX_RATE_PERIOD:

@@ -46,7 +46,7 @@ from fmpy.ssp.ssd import validate_tree
 from lxml import etree
 
 from . import __version__
-from .master import checked_run, private_folder
+from .master import checked_times, private_folder
 from .system import (Component, LinearTransformation, System, WiringError, check_sizes,
                      checked_archive, inside_archive, model_description, read_member,
                      resolved_connections, unpack)
@@ -377,7 +377,7 @@ def export_ssp(system: System, path: str | Path, name: str | None = None, *,
     if stop_time is None and system.stop_time is None:
         raise WiringError("export_ssp needs the experiment's stop time for the archive's "
                           "DefaultExperiment: pass stop_time=... (s) or set System.stop_time")
-    start_time, stop_time, _ = checked_run(system, stop_time, start_time, 1, "ordered", [], path)
+    start_time, stop_time, _ = checked_times(system, stop_time, start_time)
     sources = _resources(system)
     root = system_structure(system, name or path.stem, sources, start_time, stop_time)
     members = {SSD: etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True),
@@ -694,7 +694,7 @@ def _load(path: Path, archive: zipfile.ZipFile, step: float | None, cache_dir) -
         for name, component in components.items():
             _typed_parameters(name, component)
         if stop_time is not None:
-            checked_run(system, None, None, 1, "ordered", [], path)
+            checked_times(system)
     except WiringError as error:
         raise SSPError(f"{path}: {error}") from None
     return system
