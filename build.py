@@ -187,9 +187,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--force", action="store_true", help="rebuild every FMU")
     args = parser.parse_args()
-    fmus = build(force=args.force) + build_loops() + build_native(force=args.force)
-    print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/ (native ones in "
-          f"{NATIVE_FMUS.relative_to(ROOT)}/)")
+    fmus = build(force=args.force) + build_loops()
+    native = build_native(force=args.force)  # from the Python FMUs' modelDescriptions
+    print(f"{len(native)} native FMUs up to date in {NATIVE_FMUS.relative_to(ROOT)}/")
+    print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -126,7 +127,7 @@ def test_the_listed_names_are_the_ones_that_run():
 
 
 def test_every_listed_loop_exports_an_archive_that_runs_as_the_loop_itself(fmu_dir, tmp_path):
-    from cosim.cli import loop_systems
+    from cosim.cli import loop_stop_time, loop_systems
     from cosim.master import simulate
     from cosim.ssp import load_ssp
 
@@ -135,9 +136,16 @@ def test_every_listed_loop_exports_an_archive_that_runs_as_the_loop_itself(fmu_d
     for name in ("lq", "pid", "ccc-circle"):
         run = cosim("export-ssp", name, str(tmp_path / f"{name}.ssp"), cwd=tmp_path, env_dir=fmu_dir)
         assert run.returncode == 0, run.stderr
-        loaded = simulate(load_ssp(tmp_path / f"{name}.ssp", cache_dir=tmp_path / "cache"), 0.2)
+        archived = load_ssp(tmp_path / f"{name}.ssp", cache_dir=tmp_path / "cache")
+        assert archived.stop_time == loop_stop_time(name)
+        loaded = simulate(archived, 0.2)
         original = simulate(loop_systems()[name](), 0.2)
-        assert loaded.names == original.names and (loaded.values == original.values).all()
+        assert loaded.names == original.names
+        if name == "pid":  # exported in the PID's declared units: e in mm, the rest to rounding
+            scale = np.array([1000.0 if n == "ctrl.e" else 1.0 for n in original.names])
+            np.testing.assert_allclose(loaded.values, original.values * scale, rtol=1e-12, atol=1e-18)
+        else:
+            assert (loaded.values == original.values).all()
 
 
 # --- where the FMUs are -----------------------------------------------------------------------

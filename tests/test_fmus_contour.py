@@ -24,7 +24,7 @@ from servo_axis import axis_matrices, axis_step_matrices
 
 from cosim.loops_contour import (CONTOUR_LOOPS, ccc_loop, contour_error, path_duration,
                                  radial_error, uncoupled_loop)
-from cosim.master import SimulationError, simulate
+from cosim.master import SimulationError, on_grid, simulate
 from cosim.system import Component, System
 
 FMUS = ["ServoAxis", "PIDController", "CrossCoupledController", "ContourReference"]
@@ -375,7 +375,7 @@ def test_reference_fmu_alone_draws_the_circle(fmu_dir):
     ("feedrate", 0.0, r"feedrate = 0 m/min is out of range; allowed: \(0, inf\] m/min"),
     ("feedrate", -3.0, r"feedrate = -3 m/min is out of range"),
     ("radius", -50.0, r"radius = -50 mm is out of range; allowed: \(0, inf\] mm"),
-    ("sides", 2, r"sides = 2 is out of range; allowed: \[3, 1e\+08\]"),
+    ("sides", 2, r"sides = 2 is out of range; allowed: \[3, 1e\+06\]"),
     ("angle", 95.0, r"angle = 95 deg is out of range; allowed: \[0, 90\] deg"),
     ("angle", -1.0, r"angle = -1 deg is out of range"),
     ("path", 4, r"path = 4 is out of range; allowed: \[0, 3\]"),
@@ -445,7 +445,7 @@ def test_uncoupled_loop_equals_ccc_without_coupling_gains(fmu_dir):
 
 
 def test_cross_coupling_shrinks_the_circle_error(fmu_dir):
-    stop = path_duration("circle")
+    stop = on_grid(path_duration("circle"))
     errors = {}
     for name, gains in (("uncoupled", UNCOUPLED), ("ccc", TRIAL)):
         result = simulate(CONTOUR_LOOPS[name](gains, path="circle"), stop_time=stop)

@@ -315,14 +315,16 @@ def test_sigterm_frees_every_instance_and_removes_the_unpacked_fmus(fmu_dir, tmp
 
 
 def test_an_output_that_overflows_is_refused_naming_it_not_returned(fmu_dir, tmp_path):
-    # 1e308 * r is finite; the controller's u = Nbar * r overflows to inf without failing its call
+    # 1e308 * r is finite; the controller's u = Nbar * r overflows to inf. The FMI layer of our FMUs
+    # fails the step that made it so (the master's own check of recorded values stands for FMUs
+    # without one)
     system = System({"ref": Component(fmu_dir / "PeriodicReference.fmu"),
                      "ctrl": Component(fmu_dir / "LQController.fmu", {"Nbar": 2.0})},
                     [("ref.r", "ctrl.r")], transformations={"ctrl.r": LinearTransformation(1e308)})
     first = simulate(system, 0.1)["ctrl.u"]  # r < 0.9 until then: u finite
     assert np.all(np.isfinite(first))
-    with pytest.raises(SimulationError, match=r"ctrl: fmi2GetReal\(u\) returned Error at t = 0.1\d* s: "
-                                              r"ctrl.u = inf is not finite"):
+    with pytest.raises(SimulationError, match=r"ctrl: fmi2DoStep returned Error at t = 0.1\d* s: fmi2DoStep: "
+                                              r"output u = inf at t = 0.1\d* is not finite"):
         simulate(system, 0.5)
-    with pytest.raises(SimulationError, match=r"ctrl.u = inf is not finite"):
+    with pytest.raises(SimulationError, match=r"output u = inf at t = 0.1\d* is not finite"):
         simulate(system, 0.5, sink=tmp_path / "rows.csv")

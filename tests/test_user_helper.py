@@ -11,6 +11,7 @@ from cosim.design.ccc import GAIN_SETS
 from cosim.loops import fmu, two_mass_loop
 from cosim.loops_contour import ccc_loop, contour_error, path_duration, uncoupled_loop
 from cosim.ssp import export_ssp
+from cosim.master import on_grid
 from cosim.testing import assert_below, max_contour_error, peak, replace_fmu, rms, run
 
 TRANSIENT_S = 0.1  # s: the start from rest, as the paper-002 experiment skips it
@@ -21,7 +22,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 def circle_s(fmu_dir):
     """One lap of the paper's circle, a 1024-gon, R = 50 mm at 3 m/min (s); read from the FMU,
     so after the build."""
-    return path_duration("polygon")
+    return on_grid(path_duration("polygon"))
 
 
 def test_the_ccc_fmu_keeps_the_circle_contour_error_under_10_um(circle_s):
@@ -47,7 +48,7 @@ def test_the_repetitive_controller_learns_what_the_pd_controller_cannot(fmu_dir)
 
 
 def test_a_system_received_as_an_ssp_archive_is_tested_the_same_way(fmu_dir, tmp_path):
-    archive = export_ssp(ccc_loop({}, path="line"), tmp_path / "line45.ssp")
+    archive = export_ssp(ccc_loop({}, path="line"), tmp_path / "line45.ssp", stop_time=path_duration("line"))
     result = run(archive, stop_time=path_duration("line"))
     assert_below(max_contour_error(result, after=TRANSIENT_S), 0.010, "45 deg line contour error", "mm")
     # the controller's own contour error estimate (eps) is eq. 1 on a straight line

@@ -55,6 +55,22 @@ def loop_systems() -> dict:
     return systems
 
 
+def loop_stop_time(name: str) -> float:
+    """How long the experiments run the loop ``name`` of ``loop_systems`` (s), on the 1 ms grid:
+    the duration an SSP archive of it states, so another tool runs the same experiment."""
+    from . import master
+    from .experiments import ccc, pid, rc
+    from .loops_contour import path_duration
+    from .loops_pid import move_time
+
+    if name in RC_CONTROLLERS:
+        return rc.PERIODS * rc.PERIOD_S
+    if name == "pid":
+        return master.on_grid(move_time() + pid.WINDOW_S)
+    path = name.partition("-")[2]
+    return master.on_grid(path_duration(path) + (ccc.CORNER_SETTLE_S if path == "corner" else 0.0))
+
+
 def _choose(what: str, value: str, allowed) -> None:
     if value not in allowed:
         raise BadInput(f"unknown {what} {value!r}; choose one of: {', '.join(allowed)}")
@@ -76,7 +92,8 @@ def export_loop(name: str, archive: str) -> int:
         return refuse("cosim export-ssp", error)
     from .ssp import export_ssp
 
-    print(f"wrote {export_ssp(loop_systems()[name](), path, name=name.replace('-', '_'))}")
+    archive = export_ssp(loop_systems()[name](), path, name=name.replace("-", "_"), stop_time=loop_stop_time(name))
+    print(f"wrote {archive}")
     return 0
 
 

@@ -184,11 +184,11 @@ def _pid_metrics(values: Mapping[str, float]) -> dict[str, float]:
     from .design import pid
     from .experiments.pid import WINDOW_S, Move
     from .loops_pid import shaped_pid_loop
-    from .master import simulate
+    from .master import on_grid, simulate
 
     gains, t_f = _pid_controller()
     plant = dataclasses.replace(pid.BENCHMARK, k=values["plant.k"], gain=values["plant.gain"])
-    result = simulate(shaped_pid_loop(gains, plant), stop_time=t_f + WINDOW_S)
+    result = simulate(shaped_pid_loop(gains, plant), stop_time=on_grid(t_f + WINDOW_S))
     for mass in ("x1", "x2"):
         _bounded(result.time, result["ref.r"] - result[f"plant.{mass}"], DIVERGENCE_M,
                  f"r - {mass} (m)")
@@ -228,7 +228,7 @@ def _ccc_metrics(values: Mapping[str, float]) -> dict[str, float]:
     from .experiments import ccc
     from .loops import fmu
     from .loops_contour import path_duration, radial_error
-    from .master import simulate
+    from .master import on_grid, simulate
     from .system import Component
 
     axes = {axis: Component(fmu("ServoAxis"), {"n": values[f"{axis}.n"], "m": values[f"{axis}.m"]})
@@ -237,7 +237,7 @@ def _ccc_metrics(values: Mapping[str, float]) -> dict[str, float]:
     for label, gain_set in (("uncoupled", "uncoupled"), ("ccc", "paper_optimal")):
         system = ccc.loop(gain_set, GAIN_SETS[gain_set], "polygon")
         system = system.replace("x", axes["x"]).replace("y", axes["y"])
-        result = simulate(system, stop_time=path_duration("polygon"))
+        result = simulate(system, stop_time=on_grid(path_duration("polygon")))
         after = result.time > ccc.CIRCLE_TRANSIENT_S
         error = radial_error(result)[after]
         _bounded(result.time[after], error, ccc.DIVERGENCE_MM,

@@ -1,11 +1,12 @@
 """Co-simulation tests in a few lines: run a system (or an .ssp archive), measure, assert.
 
     from cosim.loops_contour import ccc_loop, path_duration
+    from cosim.master import on_grid
     from cosim.testing import assert_below, max_contour_error, replace_fmu, run
 
     def test_my_controller_keeps_the_circle_within_10_um():
         system = replace_fmu(ccc_loop({}, path="circle"), "ctrl", "build/MyController.fmu")
-        result = run(system, stop_time=path_duration("circle"))
+        result = run(system, stop_time=on_grid(path_duration("circle")))
         assert_below(max_contour_error(result, after=0.1), 0.010, "circle contour error", "mm")
 
 Plain functions, so they serve pytest, unittest and scripts alike (pytest is not needed); a

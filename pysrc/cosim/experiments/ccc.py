@@ -31,7 +31,7 @@ from ..design.ccc_tuning import (DEFAULT_BOUNDS, MAX_OVERSHOOT_PCT, PAPER_TABLE4
 from ..design.kharitonov import PAPER_NAMES  # noqa: E402
 from ..loops_contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
                              radial_error, uncoupled_loop)
-from ..master import Result, simulate  # noqa: E402
+from ..master import Result, on_grid, simulate  # noqa: E402
 from ..report import Row, number_or_diverges, verdict as paper_verdict  # noqa: E402
 from ..system import System  # noqa: E402
 
@@ -182,7 +182,7 @@ def _step_rows(name, gains, responses, fine_values) -> dict[str, list[Row]]:
 def _circle(name, gains, plant, out_dir=None) -> tuple[Result, float]:
     """One lap of the 1024-gon; returns the run and the max |radial error| (um) after the
     start transient."""
-    result = simulate(loop(name, gains, "polygon", plant), stop_time=path_duration("polygon"))
+    result = simulate(loop(name, gains, "polygon", plant), stop_time=on_grid(path_duration("polygon")))
     if out_dir is not None:
         result.to_csv(out_dir / f"circle_{name}.csv")
     error = radial_error(result)
@@ -244,7 +244,7 @@ def _corner_rows(sets, out_dir, corners) -> list[Row]:
     distance, overshoot = {}, {}
     for name, gains in sets.items():
         result = simulate(loop(name, gains, "corner"),
-                          stop_time=path_duration("corner") + CORNER_SETTLE_S)
+                          stop_time=on_grid(path_duration("corner") + CORNER_SETTLE_S))
         result.to_csv(out_dir / f"corner_{name}.csv")
         corners[name] = result
         x, y = result["x.p"], result["y.p"]

@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 
 from ..design import pid
 from ..loops_pid import BENCHMARK_REFERENCE, move_time, pid_gains, shaped_pid_loop
-from ..master import Result, simulate
+from ..master import Result, on_grid, simulate
 from ..report import Row
 
 TRAVEL_M = BENCHMARK_REFERENCE["x_f"]
@@ -72,7 +72,7 @@ def run_move(label: str, gains: dict, out_dir: Path, plant: pid.TwoMassDesignPla
              t_f: float) -> Move:
     """Co-simulate one move (shaped or bang-bang, move time t_f in s) and the window after it;
     save the trajectories (every 10 ms) as CSV."""
-    result = simulate(shaped_pid_loop(gains, plant, {"shaped": shaped}), stop_time=t_f + WINDOW_S)
+    result = simulate(shaped_pid_loop(gains, plant, {"shaped": shaped}), stop_time=on_grid(t_f + WINDOW_S))
     Result(result.time[::CSV_EVERY], result.names, result.values[::CSV_EVERY]).to_csv(
         out_dir / f"{label}.csv")
     return Move(result.time, result["ref.r"], result["ref.F_ref"], result["ref.v_ref"],
