@@ -1,7 +1,9 @@
 """Tests written the way a user writes them, with cosim.testing: one system, one run, one check."""
 from __future__ import annotations
 
+import re
 from dataclasses import asdict
+from pathlib import Path
 
 import pytest
 
@@ -9,15 +11,18 @@ from cosim.design.ccc import GAIN_SETS
 from cosim.loops import fmu, two_mass_loop
 from cosim.loops_contour import ccc_loop, contour_error, path_duration, uncoupled_loop
 from cosim.ssp import export_ssp
+from cosim.master import on_grid
 from cosim.testing import assert_below, max_contour_error, peak, replace_fmu, rms, run
 
 TRANSIENT_S = 0.1  # s: the start from rest, as the paper-002 experiment skips it
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 @pytest.fixture
 def circle_s(fmu_dir):
-    """One lap of the 1024-gon, R = 50 mm at 3 m/min (s); read from the FMU, so after the build."""
-    return path_duration("polygon")
+    """One lap of the paper's circle, a 1024-gon, R = 50 mm at 3 m/min (s); read from the FMU,
+    so after the build."""
+    return on_grid(path_duration("polygon"))
 
 
 def test_the_ccc_fmu_keeps_the_circle_contour_error_under_10_um(circle_s):
@@ -43,7 +48,7 @@ def test_the_repetitive_controller_learns_what_the_pd_controller_cannot(fmu_dir)
 
 
 def test_a_system_received_as_an_ssp_archive_is_tested_the_same_way(fmu_dir, tmp_path):
-    archive = export_ssp(ccc_loop({}, path="line"), tmp_path / "line45.ssp")
+    archive = export_ssp(ccc_loop({}, path="line"), tmp_path / "line45.ssp", stop_time=path_duration("line"))
     result = run(archive, stop_time=path_duration("line"))
     assert_below(max_contour_error(result, after=TRANSIENT_S), 0.010, "45 deg line contour error", "mm")
     # the controller's own contour error estimate (eps) is eq. 1 on a straight line
@@ -57,3 +62,20 @@ def test_a_failed_check_says_what_by_how_much_against_which_limit():
         assert_below(0.0123, 0.010, "circle contour error", "mm")
     with pytest.raises(AssertionError, match="settling time = nan s, not below the limit 0.5 s$"):
         assert_below(float("nan"), 0.5, "settling time", "s")
+
+
+def test_the_readme_example_runs_as_a_script_on_a_users_fmu(fmu_dir, tmp_path, monkeypatch, capsys):
+    # README, "Co-simulation tests for your FMUs", with the CCC FMU as "MyController.fmu"
+    section = README.read_text().split("## Co-simulation tests for your FMUs", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    (tmp_path / "MyController.fmu").write_bytes((fmu_dir / "CrossCoupledController.fmu").read_bytes())
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "test_my_controller.py", "exec"), {"__name__": "__main__"})
+    assert capsys.readouterr().out == "passed\n"
+
+
+def test_a_missing_fmu_of_your_own_is_named_as_yours(fmu_dir, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"^replace_fmu: the FMU file MyController.fmu does not "
+                                                r"exist \(looked at .*/MyController.fmu\)$"):
+        replace_fmu(ccc_loop({}, path="circle"), "ctrl", "MyController.fmu")
