@@ -14,7 +14,6 @@
 
 #include "model_info.h"
 #include "native_math.h"
-#include "native_model.h"
 
 enum { LINE_PATH, POLYGON_PATH, CIRCLE_PATH, CORNER_PATH };
 

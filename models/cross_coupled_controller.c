@@ -18,7 +18,6 @@
 
 #include "model_info.h"
 #include "native_math.h"
-#include "native_model.h"
 #include "pid_law.h"
 
 enum { XC, YC, XP, YP, PATH_TYPE, THETA, RADIUS, XC0, YC0, N_INPUTS };

@@ -12,7 +12,6 @@
 
 #include "model_info.h"
 #include "native_math.h"
-#include "native_model.h"
 
 enum { R, X1, V1, X2, V2, K1, K2, K3, K4, NBAR, COUNT };
 

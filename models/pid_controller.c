@@ -12,7 +12,6 @@
 
 #include "model_info.h"
 #include "native_math.h"
-#include "native_model.h"
 #include "pid_law.h"
 
 typedef struct {

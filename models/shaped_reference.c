@@ -26,7 +26,6 @@
 
 #include "model_info.h"
 #include "native_math.h"
-#include "native_model.h"
 
 #define MAX_TERMS 200
 #define MAX_FREQUENCIES 1000

@@ -14,7 +14,6 @@
 
 #include "model_info.h"
 #include "native_math.h"
-#include "native_model.h"
 
 typedef struct {
     const Instance *instance;

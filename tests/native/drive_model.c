@@ -8,7 +8,6 @@
 #include <stdlib.h>
 
 #include "model_info.h"
-#include "native_model.h"
 
 static int failures;
 
