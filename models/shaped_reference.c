@@ -396,13 +396,15 @@ static void evaluate(Model *p, double t)
     }
 }
 
-/* ProfileLookahead.at: the grid point of time, or a new grid from time with this spacing */
+/* ProfileLookahead.at: the grid point of time, or a new grid from time with this spacing. As
+ * there, a spacing within 1e-9 of the grid's finds the point, which stays the grid's own: hosts
+ * that step to start + n h pass spacings that differ in the last bits. */
 static void publish(Model *p, double time, double spacing)
 {
     if (fabs(spacing - p->grid_spacing) <= 1e-9 * spacing) {
         double index = round((time - p->grid_origin) / spacing);
         if (index >= 0 && index < BLOCK) {
-            double point = p->grid_origin + spacing * index;
+            double point = p->grid_origin + p->grid_spacing * index;
             if (fabs(point - time) <= 1e-9 * spacing) {
                 evaluate(p, point);
                 return;

@@ -308,6 +308,31 @@ def test_references_from_a_start_time_twins_agree(native, name, parameters, star
     ref.assert_equal()
 
 
+def test_shaped_reference_twins_agree_when_steps_differ_in_the_last_bits(native):
+    """Steps to start + n h, as fmpy takes them: each step size next - now differs from h in the
+    last bits, and the Python twin keeps its block's grid for spacings within 1e-9 of it."""
+    ref = Twins(native, "ShapedReference", {}, start_time=0.5)
+    time = 0.5
+    for k in range(3000):
+        ref.compare()
+        following = 0.5 + (k + 1) * H
+        ref.step(time, following - time)
+        time = following
+    ref.assert_equal()
+
+
+def test_bang_bang_jump_is_taken_at_the_grid_point(native):
+    """Step sizes 1e-10 short of h, inside the 1e-9 the Python twin tolerates: it answers each
+    time with its grid point's value, so at the grid point 0.2 s, where the force of a 0.4 s move
+    jumps, it gives the second half's -F_peak; so must the native twin (origin + h index with
+    this step's h would land 2e-11 s early, on +F_peak)."""
+    ref = Twins(native, "ShapedReference", {"shaped": False, "x_f": 0.02, "F_peak": 0.5, "mass": 1.0})
+    for k in range(450):
+        ref.compare()
+        ref.step(k * H, H * (1 - 1e-10))
+    ref.assert_equal()
+
+
 def test_cross_coupled_controller_refuses_what_python_refuses(native):
     c, py = native("CrossCoupledController"), python_model("CrossCoupledController")
     for model in (c,):
