@@ -17,10 +17,11 @@ def pytest_configure(config):
 
 @pytest.fixture(scope="session")
 def fmu_dir() -> Path:
-    """The fmus/ directory with every FMU built from models/ and the loop FMUs (built if anything
-    changed)."""
+    """The fmus/ directory with every FMU built from models/, the loop FMUs and the native FMUs in
+    fmus/native/ (built if anything changed)."""
     import build
 
     build.build()
     build.build_loops()
+    build.build_native()
     return build.FMUS

@@ -40,6 +40,7 @@ FULL = os.environ.get("FAULT_CAMPAIGN") == "full"
 FMUS = ["TwoMassPlant", "RepetitiveController", "LQController", "PeriodicReference", "ServoAxis",
         "PIDController", "CrossCoupledController", "ContourReference", "ShapedReference",
         "RepetitiveLoop", "ShapedPIDLoop", "ContourLoop"]
+FMUS += [f"native/{name}" for name in FMUS[:9]]  # the C twins, on the same FMI layer
 
 LIVE = {"instantiated", "initializationMode", "stepComplete", "stepFailed", "terminated", "error"}
 GETTABLE = {"initializationMode", "stepComplete", "stepFailed", "terminated", "error"}
@@ -56,7 +57,7 @@ def unpacked(fmu_dir, tmp_path_factory):
     root = tmp_path_factory.mktemp("campaign")
     unpacked = {}
     for name in FMUS:
-        folder = str(extract(str(fmu_dir / f"{name}.fmu"), str(root / name)))
+        folder = str(extract(str(fmu_dir / f"{name}.fmu"), str(root / name.replace("/", "_"))))
         variables = [(v.name, v.valueReference, v.type) for v in read_model_description(folder).modelVariables]
         unpacked[name] = (str(fmu_dir / f"{name}.fmu"), folder, variables)
     return unpacked
@@ -185,7 +186,8 @@ def _run(unpacked, name, calls):
 START = [["setup", 0.0], ["enter"], ["exit"]]
 
 
-def test_a_crafted_pickle_as_saved_state_runs_no_code(unpacked, tmp_path):
+@pytest.mark.parametrize("flavour", ["", "native/"])
+def test_a_crafted_pickle_as_saved_state_runs_no_code(unpacked, tmp_path, flavour):
     witness = tmp_path / "pwned"
 
     class Exploit:
@@ -193,7 +195,7 @@ def test_a_crafted_pickle_as_saved_state_runs_no_code(unpacked, tmp_path):
             return (os.system, (f"touch {witness}",))
 
     payload = base64.b64encode(pickle.dumps(Exploit())).decode()
-    results = _run(unpacked, "TwoMassPlant", START + [["deserialize", payload]])
+    results = _run(unpacked, f"{flavour}TwoMassPlant", START + [["deserialize", payload]])
     assert results[-1]["status"] == 3
     assert "not a servo-fmu saved state" in results[-1]["messages"][0]
     assert not witness.exists()
@@ -246,8 +248,9 @@ def _saved_bytes(unpacked, name):
     ([["setup", 0.0], ["set_real", ["m1"], [-1.0]]], "m1 = -1 kg is out of range; allowed: (0, inf] kg"),
     ([["setup", 0.0], ["set_real", ["u"], [math.nan]]], "u = nan is not finite"),
 ])
-def test_each_misuse_of_the_issue_gets_fmi2_error_naming_it(unpacked, calls, message):
-    results = _run(unpacked, "TwoMassPlant", calls)
+@pytest.mark.parametrize("flavour", ["", "native/"])
+def test_each_misuse_of_the_issue_gets_fmi2_error_naming_it(unpacked, calls, message, flavour):
+    results = _run(unpacked, f"{flavour}TwoMassPlant", calls)
     assert results[-1]["status"] == 3, results
     assert any(message in m for m in results[-1]["messages"]), results[-1]["messages"]
 
@@ -255,10 +258,12 @@ def test_each_misuse_of_the_issue_gets_fmi2_error_naming_it(unpacked, calls, mes
 @pytest.mark.parametrize("name, parameter, value", [
     ("TwoMassPlant", "m1", 1e-308), ("TwoMassPlant", "k1", 1e308), ("ServoAxis", "m", 1e308),
     ("PIDController", "Kd", 1e308)])
-def test_values_inside_the_ranges_that_blow_up_fail_the_step_naming_the_output(unpacked, name, parameter, value):
+@pytest.mark.parametrize("flavour", ["", "native/"])
+def test_values_inside_the_ranges_that_blow_up_fail_the_step_naming_the_output(unpacked, name, parameter, value,
+                                                                               flavour):
     inputs = {"PIDController": [["set_real", ["r"], [1.0]]], "TwoMassPlant": [["set_real", ["u"], [1.0]]],
               "ServoAxis": [["set_real", ["u"], [1.0]]]}[name]
-    results = _run(unpacked, name, [["setup", 0.0], ["set_real", [parameter], [value]], ["enter"], ["exit"],
+    results = _run(unpacked, flavour + name, [["setup", 0.0], ["set_real", [parameter], [value]], ["enter"], ["exit"],
                                     *inputs, *[["step", 0.0, 1e-3, True]] * 3, ["get_real", [0]]])
     statuses = [r["status"] for r in results]
     assert 3 in statuses, results
