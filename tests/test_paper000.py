@@ -1,10 +1,13 @@
 """Paper 000 end to end: the experiment's co-simulated claims, from one run of `cosim run rc`."""
 from __future__ import annotations
 
+import csv
 import json
 import math
 
+import numpy as np
 import pytest
+from scipy.linalg import expm
 
 from cosim.experiments import rc
 from cosim.report import write_report
@@ -64,9 +67,12 @@ def test_the_reading_that_reproduces_phi_p_and_k_is_run_as_its_own_set(report):
     _, rows, _ = report
     name = "coupling_spring_784_m2_2p34"
     for i in range(1, 5):
-        assert rows[f"lq.{name}.K{i}"]["verdict"] == "matches"
-        assert rows[f"rc.{name}.plant.charpoly.a{i}"]["verdict"].startswith("matches")
-        assert rows[f"lq.K{i}"]["verdict"].startswith("paper inconsistent")
+        assert rows[f"lq.{name}.K{i}"]["status"] == "reproduced"
+        assert rows[f"lq.K{i}"]["status"] == "paper_inconsistent"
+    for i in range(1, 4):
+        assert rows[f"rc.{name}.plant.charpoly.a{i}"]["status"] == "reproduced"
+    # a4 = det(Phi_p) is 1 for any undamped plant: no row pretends to compare it
+    assert not any(metric.endswith("charpoly.a4") for metric in rows)
     assert f"rc.{name}.rms_error.period10" in rows
 
 
@@ -75,3 +81,94 @@ def test_figures_like_the_papers_are_written(report):
     for name in ("fig4_rc_tracking.png", "fig5_rc_robust.png", "fig6_lq.png", "error_per_period.png"):
         assert name in figure_names and (out / name).stat().st_size > 10_000
     assert "| rc.rms_error.period10 |" in (out / "report.md").read_text()
+
+
+def _column(path, name):
+    with open(path, newline="") as handle:
+        return np.array([float(row[name]) for row in csv.DictReader(handle)])
+
+
+def test_summary_and_statuses(report):
+    out, rows, _ = report
+    data = json.loads((out / "metrics.json").read_text())
+    counts = {status: sum(r["status"] == status for r in data["rows"]) for status in
+              ("reproduced", "differs", "paper_inconsistent", "new", "not_comparable")}
+    assert {k: data["summary"][k] for k in counts} == counts
+    assert counts["paper_inconsistent"] > 0 and counts["reproduced"] > 0
+    assert "**Summary:**" in (out / "report.md").read_text().split("|")[0]
+
+
+def test_error_growth_is_not_worded_as_a_reduction(report):
+    _, rows, _ = report
+    for metric, row in rows.items():
+        if metric.endswith(("rms_error.period2", "rms_error.period10")):
+            first = rows[metric.rsplit(".", 1)[0] + ".period1"]["ours"]
+            if row["ours"] > 1.05 * first:
+                assert row["verdict"].startswith("grew"), row
+            if "below period 1" in row["verdict"]:
+                assert row["ours"] < 0.95 * first, row
+
+
+def test_peak_voltage_after_learning_from_the_recorded_run(report):
+    out, rows, _ = report
+    u = _column(out / "rc.nominal.csv", "plant.u_applied")
+    last_period = u[-1 - 2000:-1]
+    assert ours(rows, "rc.peak_voltage.period10") == pytest.approx(np.max(np.abs(last_period)))
+    # learning does not bring it within the driver's range
+    assert 5.0 < ours(rows, "rc.peak_voltage.period10") < ours(rows, "rc.peak_voltage") / 100
+
+
+def test_printed_lq_gains_overshoot_the_reference(report):
+    out, rows, _ = report
+    r = _column(out / "lq.printed_gains.csv", "ref.r")[-1 - 2000:-1]
+    x1 = _column(out / "lq.printed_gains.csv", "plant.x1")[-1 - 2000:-1]
+    expected = 100 * (np.max(np.abs(x1)) / np.max(np.abs(r)) - 1)
+    assert ours(rows, "lq.printed_gains.output_peak_over_reference") == pytest.approx(expected)
+    assert 40 < expected < 70
+
+
+def test_frequency_sum_against_the_printed_phi(report):
+    _, rows, _ = report
+    # independent: the squared natural frequencies are the eigenvalues of M^-1 K
+    m1, m2, k1, k2, k3 = 2.5, 2.3449, 196.0, 196.0, 784.0
+    stiffness = np.array([[(k1 + k2) / m1, -k2 / m1], [-k2 / m2, (k2 + k3) / m2]])
+    assert ours(rows, "rc.plant.frequency_sum") == pytest.approx(np.sum(np.linalg.eigvals(stiffness)))
+    assert rows["rc.plant.frequency_sum"]["paper"] == pytest.approx((4 - 3.9992) / 1e-6)
+    assert rows["rc.plant.frequency_sum"]["status"] == "paper_inconsistent"
+    assert rows["rc.coupling_spring_784_m2_2p34.plant.frequency_sum"]["status"] == "reproduced"
+
+
+def test_regeneration_maximum_of_the_lighter_plant_has_converged(report):
+    _, rows, _ = report
+    # independent: ZOH by expm of the augmented matrix, G(z) by a linear solve, a 1e-6 rad/s
+    # grid across the resonance; C1, q, C2 as printed
+    m1, m2, k, k3, M = 0.8 * 2.5, 0.8 * 2.3449, 0.8 * 196.0, 0.8 * 784.0, 5.59
+    A = np.array([[0, 1, 0, 0], [-2 * k / m1, 0, k / m1, 0], [0, 0, 0, 1], [k / m2, 0, -(k + k3) / m2, 0]])
+    augmented = np.zeros((5, 5))
+    augmented[:4, :4], augmented[1, 4] = A, M / m1
+    step = expm(augmented * 1e-3)
+    Phi, Gamma = step[:4, :4], step[:4, 4]
+    omega = np.arange(20.3, 20.55, 1e-6)
+    z = np.exp(1j * omega * 1e-3)
+    G = np.linalg.solve(z[:, None, None] * np.eye(4) - Phi, np.broadcast_to(Gamma, (z.size, 4))[..., None])[:, 0, 0]
+    c1, q = 75637.5 - 75000 / z, 0.01559 / (z - 0.9844)
+    spectrum = np.abs(q - (1000 + q) * G / (1 + c1 * G))
+    for metric in ("rc.robust.regeneration_spectrum.max", "rc.robust.regeneration_spectrum.max_refined_grid"):
+        assert ours(rows, metric) == pytest.approx(spectrum.max(), abs=2e-6)
+    assert ours(rows, "rc.robust.regeneration_spectrum.max") < 1
+
+
+def test_the_paper_against_itself(report):
+    _, rows, _ = report
+    w, t = math.pi, np.arange(2000) * 1e-3
+    eq27 = np.sin(w * t) + 0.4 * (np.sin(2 * w * t) + np.cos(2 * w * t))
+    caption = np.sin(w * t) + 0.4 * np.sin(2 * w * t) + np.cos(2 * w * t)
+    assert ours(rows, "rc.reference.fig6_caption") == pytest.approx(np.max(np.abs(caption - eq27)))
+    k = np.arange(2000)  # eq. 27 with the sample index: constant
+    assert np.ptp(np.sin(w * k) + 0.4 * (np.sin(2 * w * k) + np.cos(2 * w * k))) < 1e-9
+    assert ours(rows, "rc.reference.eq27_as_printed").startswith("constant 0.4")
+    torque = 6.5 * 9.80665 / 100  # kgf cm -> N m
+    assert ours(rows, "rc.motor.torque_constant") == pytest.approx(torque / 5)
+    assert ours(rows, "rc.motor.pinion_radius_for_M") == pytest.approx(1e3 * torque / (5.59 * 5))
+    for metric in ("rc.reference.fig6_caption", "rc.reference.eq27_as_printed", "rc.motor.torque_constant"):
+        assert rows[metric]["status"] == "paper_inconsistent"

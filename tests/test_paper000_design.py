@@ -196,7 +196,7 @@ def test_design_rows_ids_and_verdicts():
     rows = {r.metric: r for r in design_rows(TABLE1)}
     expected = ["rc.regeneration_spectrum.max", "rc.regeneration_spectrum.max_c2_0",
                 "rc.closed_loop.max_pole_magnitude", "rc.stability_theorem", "rc.q.cutoff",
-                "lq.nbar"] + [f"rc.plant.charpoly.a{i}" for i in range(1, 5)] \
+                "lq.nbar", "rc.plant.frequency_sum"] + [f"rc.plant.charpoly.a{i}" for i in range(1, 4)] \
         + [f"lq.K{i}" for i in range(1, 5)]
     assert set(expected) <= set(rows)
     assert rows["rc.stability_theorem"].ours == "stable"
@@ -204,7 +204,8 @@ def test_design_rows_ids_and_verdicts():
     assert rows["lq.K1"].verdict.startswith("paper inconsistent")
     named = {r.metric: r for r in design_rows(MATCHING, "coupling")}
     assert all(m.startswith(("rc.coupling.", "lq.coupling.")) for m in named)
-    assert named["rc.coupling.plant.charpoly.a1"].verdict.startswith("matches")
-    assert all(named[f"lq.coupling.K{i}"].verdict == "matches" for i in range(1, 5))
+    assert named["rc.coupling.plant.charpoly.a1"].status == "reproduced"
+    assert all(named[f"lq.coupling.K{i}"].status == "reproduced" for i in range(1, 5))
+    assert "rc.plant.charpoly.a4" not in rows
     with pytest.raises(ValueError, match="set_name"):
         design_rows(TABLE1, "bad name")

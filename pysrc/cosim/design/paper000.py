@@ -14,14 +14,17 @@ import numpy as np
 from cosim.report import Row
 
 from . import lq, repetitive
-from .two_mass import PRINTED_CHARPOLY, characteristic_polynomial, continuous_plant, discrete_plant
+from .two_mass import (PRINTED_CHARPOLY, TABLE1, characteristic_polynomial, continuous_plant,
+                       discrete_plant)
+
+TABLE1_M = TABLE1["M"]  # N/V
 
 DT = repetitive.DT
 K_MATCH_TOLERANCE = 1e-5  # relative; the printed gains carry 5-6 significant figures
 
 
 def _below_one(value: float) -> str:
-    return "holds (< 1)" if value < 1.0 else "fails (>= 1)"
+    return "holds (< 1)" if value < 1.0 else "differs (>= 1: the condition fails)"
 
 
 def _gain_verdict(paper: float, ours: float) -> str:
@@ -34,9 +37,11 @@ def _gain_verdict(paper: float, ours: float) -> str:
 def _nbar_note(nbar: float, input_gain: float) -> str:
     scaled = nbar * input_gain
     if round(scaled, 2) == lq.PRINTED_NBAR:
+        # Nbar_printed / Nbar_ours = M/m1: the DC gain the printed Nbar gives with OUR K; the
+        # printed K with the printed Nbar is another loop (row printed_design.dc_gain)
         return (f"printed value = ours x M/m1 = {scaled:.2f}: a unit-DC-gain prefilter "
-                f"computed for B2 = 1 instead of M/m1; on this plant it gives DC gain "
-                f"{input_gain:.4g}")
+                f"computed for B2 = 1 instead of M/m1; with this row's K it gives DC gain "
+                f"{input_gain:.4g} (with the printed K: row printed_design.dc_gain)")
     return f"ours x M/m1 = {scaled:.2f}"
 
 
@@ -52,6 +57,50 @@ def _lq_rows(prefix: str, label: str, sys, input_gain: float) -> list[Row]:
                     f"unit DC gain r -> x1 for u = Nbar r - K x ({label}); "
                     + _nbar_note(nbar, input_gain)))
     return rows
+
+
+#: The printed Phi_p's a1 = -3.9992 fixes w1^2 + w2^2 = (4 + a1) / T^2 to within half a unit of
+#: its 4th decimal: +/- 0.5e-4 / T^2 = +/- 50 rad^2/s^2.
+PRINTED_FREQUENCY_SUM = (4.0 + float(PRINTED_CHARPOLY[1])) / DT**2
+PRINTED_FREQUENCY_SUM_HALF_WIDTH = 0.5e-4 / DT**2
+
+
+def frequency_sum(params: dict) -> float:
+    """w1^2 + w2^2 (rad^2/s^2) of the undamped plant: the s^2 coefficient of det(sI - A),
+    (k1 + k2)/m1 + (k2 + k3)/m2."""
+    return float(characteristic_polynomial(continuous_plant(params))[2])
+
+
+def _frequency_sum_row(prefix: str, params: dict) -> Row:
+    ours = frequency_sum(params)
+    low = PRINTED_FREQUENCY_SUM - PRINTED_FREQUENCY_SUM_HALF_WIDTH
+    high = PRINTED_FREQUENCY_SUM + PRINTED_FREQUENCY_SUM_HALF_WIDTH
+    inside = low <= ours <= high
+    return Row(f"{prefix}plant.frequency_sum", "rad^2/s^2", round(PRINTED_FREQUENCY_SUM, 6), ours,
+               f"matches (within {PRINTED_FREQUENCY_SUM_HALF_WIDTH:g}, the printed rounding)"
+               if inside else "paper inconsistent with these parameters",
+               f"w1^2 + w2^2 = (k1 + k2)/m1 + (k2 + k3)/m2; the paper's value is (4 + a1)/T^2 of "
+               f"its Phi_p (2 cos(wT) = 2 - (wT)^2 + ...), in [{low:g}, {high:g}] given a1's "
+               "4 decimals")
+
+
+def regeneration_grid_rows(prefix: str, G) -> list[Row]:
+    """The regeneration spectrum's maximum on the stated grid of
+    ``repetitive.regeneration_spectrum_on_grid`` at 1e-4 rad/s, and again at 1e-5 rad/s."""
+    args = (G, repetitive.C1, repetitive.Q_FILTER, repetitive.C2)
+    coarse, omega = repetitive.regeneration_spectrum_on_grid(*args, 1e-4)
+    fine, omega_fine = repetitive.regeneration_spectrum_on_grid(*args, 1e-5)
+    grid = (f"grid: [0, pi/T] every {repetitive.COARSE_SPACING:g} rad/s plus "
+            f"+/-{repetitive.RESONANCE_HALF_WIDTH:g} rad/s about the C1 loop's least-damped pole "
+            "angle every")
+    return [
+        Row(f"{prefix}regeneration_spectrum.max", "", "< 1", coarse, _below_one(coarse),
+            f"max of |q - (C2 + q) G / (1 + C1 G)|, C2 = 1000, at {omega:.5g} rad/s; {grid} "
+            "1e-4 rad/s"),
+        Row(f"{prefix}regeneration_spectrum.max_refined_grid", "", "< 1", fine, _below_one(fine),
+            f"the same on the grid refined to 1e-5 rad/s near the peak: at {omega_fine:.5g} "
+            f"rad/s, {fine - coarse:+.2g} from the 1e-4 rad/s grid"),
+    ]
 
 
 def design_rows(params: dict, set_name: str | None = None) -> list[Row]:
@@ -81,22 +130,27 @@ def design_rows(params: dict, set_name: str | None = None) -> list[Row]:
         Row(f"{rc}regeneration_spectrum.max_c2_0", "", "< 1", peak_c2_0, _below_one(peak_c2_0),
             f"design step 2 of the paper (C2 = 0), at {omega_c2_0:.4g} rad/s"),
         Row(f"{rc}closed_loop.max_pole_magnitude", "", "< 1", with_c2.max_pole_magnitude,
-            "inside unit circle" if with_c2.max_pole_magnitude < 1 else "outside unit circle",
+            "holds: inside the unit circle" if with_c2.max_pole_magnitude < 1
+            else "differs: outside the unit circle",
             f"roots of 1 + C1 G = 0; largest at angle {abs(np.angle(slowest)) / DT:.4g} rad/s, "
             f"damping {-math.log(abs(slowest)) / DT:.3g} 1/s"),
         Row(f"{rc}stability_theorem", "", "stable",
             "stable" if with_c2.holds else "not proven",
-            "matches" if with_c2.holds else "theorem inconclusive",
+            "as paper (the sufficient condition holds)" if with_c2.holds
+            else "differs (theorem inconclusive)",
             "sufficient condition: roots of 1 + C1 G inside and regeneration spectrum < 1"),
     ]
     charpoly = characteristic_polynomial(G)
-    for i in range(1, 5):
+    # a4 = det(Phi_p) = exp(trace(A) T) is 1 for every undamped plant: not compared
+    for i in range(1, 4):
         ours, paper = float(charpoly[i]), float(PRINTED_CHARPOLY[i])
         rows.append(Row(f"{rc}plant.charpoly.a{i}", "", paper, ours,
-                        "matches (4 decimals)" if abs(ours - paper) <= 0.5e-4 + 1e-12
+                        "matches (to the printed digits)" if abs(ours - paper) <= 0.5e-4 + 1e-12
                         else "paper inconsistent with these parameters",
                         f"coefficient of z^{4 - i} in det(zI - Phi_p), ZOH at T = 1 ms "
-                        "(eq. 22 is a companion form)"))
+                        "(eq. 22 is a companion form; a4 = det Phi_p = exp(trace(A) T) = 1 for "
+                        "any undamped plant, so it is not compared)"))
+    rows.append(_frequency_sum_row(rc, params))
     cutoff = repetitive.lowpass_cutoff(q)
     pole_frequency = repetitive.lowpass_pole_frequency(q)
     dt_for_printed = pole_frequency * DT / repetitive.PRINTED_Q_CUTOFF
@@ -119,3 +173,62 @@ def design_rows(params: dict, set_name: str | None = None) -> list[Row]:
                     "DC gain r -> x1 of the printed K and Nbar on this plant"))
     return rows
 
+
+
+# --- what the text says against itself ------------------------------------------------------
+
+#: Section 4: "200 W motor, torque-controlled driver; input +/-5 V, maximum torque 6.5 [Kg/cm];
+#: the proportional constant between driver voltage and output torque is 5.59" (the unit
+#: "Kg/cm" read as kgf cm, a torque).
+MOTOR_MAX_TORQUE_KGF_CM = 6.5
+DRIVER_RANGE_V = 5.0
+KGF_CM_IN_N_M = 9.80665e-2
+PERIOD_S = 2.0  # L of eq. 27
+
+
+def eq27(t, period: float = PERIOD_S):
+    """Eq. 27 read with t = k T in seconds, w = 2 pi / L: the signal every experiment uses (m)."""
+    w = 2 * math.pi / period
+    return np.sin(w * t) + 0.4 * (np.sin(2 * w * t) + np.cos(2 * w * t))
+
+
+def fig6_caption_reference(t, period: float = PERIOD_S):
+    """The reference as Fig. 6's caption prints it, sin(wk) + 0.4{sin(2wk)} + cos(2wk) (m)."""
+    w = 2 * math.pi / period
+    return np.sin(w * t) + 0.4 * np.sin(2 * w * t) + np.cos(2 * w * t)
+
+
+def paper_text_rows() -> list[Row]:
+    """Rows where the paper's captions, equations and hardware paragraph disagree."""
+    t = np.arange(int(round(PERIOD_S / DT))) * DT
+    caption_gap = float(np.max(np.abs(fig6_caption_reference(t) - eq27(t))))
+    # eq. 27 as printed: k the sample index, w = 2 pi / L with L = 2: w k = pi k
+    k = np.arange(int(round(PERIOD_S / DT)))
+    as_printed = eq27(k)
+    torque_n_m = MOTOR_MAX_TORQUE_KGF_CM * KGF_CM_IN_N_M
+    torque_constant = torque_n_m / DRIVER_RANGE_V
+    force_at_limit = TABLE1_M * DRIVER_RANGE_V
+    radius_mm = 1e3 * torque_n_m / force_at_limit
+    return [
+        Row("rc.reference.fig6_caption", "m", "sin wk + 0.4{sin 2wk} + cos 2wk", caption_gap,
+            "paper inconsistent: Fig. 6's caption is not eq. 27",
+            "largest |caption - eq. 27| over a period: the caption closes the 0.4{...} bracket "
+            "before cos 2wk, so its cos term has weight 1, not 0.4; Figs. 4, 5 and the text "
+            "use eq. 27, and so do all our runs (LQ included)", status="paper_inconsistent"),
+        Row("rc.reference.eq27_as_printed", "m", "r(k) = sin wk + 0.4{sin 2wk + cos 2wk}, "
+            "w = 2 pi/L, L = 2", f"constant {float(np.mean(as_printed)):.3g} "
+            f"(spread {float(np.ptp(as_printed)):.1g})",
+            "paper inconsistent: as printed the reference is constant",
+            "with k the sample index, w k = pi k, so sin terms vanish and cos 2wk = 1 at every "
+            "sample; the figures show a 2 s periodic signal, so every experiment reads w k as "
+            "w t with t = k T (w = pi rad/s)", status="paper_inconsistent"),
+        Row("rc.motor.torque_constant", "N m/V", 5.59, torque_constant,
+            "paper inconsistent: 5.59 is not the torque per volt",
+            f"the text calls 5.59 the constant between driver voltage and torque, whose maximum "
+            f"is 6.5 'Kg/cm' (kgf cm, {torque_n_m:.4g} N m) at 5 V: {torque_constant:.4g} N m/V "
+            f"(1.3 kgf cm/V); Table 1 uses 5.59 as a force per volt, M in F = M v",
+            status="paper_inconsistent"),
+        Row("rc.motor.pinion_radius_for_M", "mm", None, radius_mm, "no paper value",
+            f"the pinion radius that makes both true: 6.5 kgf cm / (M x 5 V = {force_at_limit:.4g}"
+            " N); the paper gives no pinion radius"),
+    ]

@@ -121,12 +121,26 @@ def _unit_circle(omegas, dt: float) -> np.ndarray:
     return np.exp(1j * omegas * dt)
 
 
+def _evaluate(sys, z: np.ndarray) -> np.ndarray:
+    """A SISO system's response C (zI - A)^-1 B + D at the points z, shape like z.
+
+    One batched linear solve per point in the state-space form: exact like python-control's
+    own evaluation, which loops over the points in Python (seconds for the 3e5-point grids of
+    ``regeneration_spectrum_on_grid``)."""
+    sys = ct.ss(sys)
+    if sys.nstates == 0:
+        return np.full(z.shape, complex(sys.D[0, 0]))
+    identity = np.eye(sys.nstates)
+    states = np.linalg.solve(z[:, None, None] * identity - sys.A, sys.B[None].astype(complex))
+    return (sys.C @ states)[:, 0, 0] + sys.D[0, 0]
+
+
 def _responses(G, C1, q, C2, omegas):
     """G, C1, q, C2 and z on the unit circle at ``omegas``, as flat complex arrays."""
     dt = _common_dt(G)
     C1, q, C2 = (_as_discrete(s, dt, n) for s, n in ((C1, "C1"), (q, "q"), (C2, "C2")))
-    z = _unit_circle(omegas, dt)
-    return (*(np.asarray(s(z, squeeze=False)).reshape(-1) for s in (G, C1, q, C2)), z)
+    z = _unit_circle(omegas, dt).reshape(-1)
+    return (*(_evaluate(s, z) for s in (G, C1, q, C2)), z)
 
 
 def regeneration_spectrum(G, C1, q, C2, omegas) -> np.ndarray:
@@ -167,6 +181,34 @@ def regeneration_spectrum_max(G, C1, q, C2) -> tuple[float, float]:
         if -found.fun > best_value:
             best_value, best_omega = float(-found.fun), float(found.x)
     return best_value, best_omega
+
+
+#: The stated grid of ``regeneration_spectrum_on_grid``: a uniform grid over [0, pi/T] at
+#: COARSE_SPACING, plus RESONANCE_HALF_WIDTH either side of the C1 loop's least-damped pole
+#: angle at the finer spacing given (rad/s). The spectrum's peak there is ~0.1 rad/s wide (the
+#: pole's damping is ~0.04 1/s), so 1e-4 rad/s resolves it and 1e-5 rad/s shows it has converged.
+COARSE_SPACING = 0.01
+RESONANCE_HALF_WIDTH = 1.0
+
+
+def regeneration_spectrum_on_grid(G, C1, q, C2, spacing: float) -> tuple[float, float]:
+    """Largest regeneration spectrum value on a stated grid: (max, omega at it in rad/s).
+
+    The grid: [0, pi/T] every COARSE_SPACING rad/s, and +/- RESONANCE_HALF_WIDTH rad/s about the
+    angle of the least-damped root of 1 + C1 G every ``spacing`` rad/s (> 0). Plain grid values,
+    no optimiser: refining ``spacing`` shows whether the maximum has converged.
+    """
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing={spacing!r}: must be a finite frequency step > 0 (rad/s)")
+    dt = _common_dt(G)
+    poles = c1_loop_poles(G, C1)
+    centre = abs(np.angle(poles[np.argmax(np.abs(poles))])) / dt
+    nyquist = math.pi / dt
+    low, high = max(0.0, centre - RESONANCE_HALF_WIDTH), min(nyquist, centre + RESONANCE_HALF_WIDTH)
+    grid = np.concatenate([np.linspace(0.0, nyquist, int(round(nyquist / COARSE_SPACING)) + 1),
+                           np.linspace(low, high, int(round((high - low) / spacing)) + 1)])
+    values = regeneration_spectrum(G, C1, q, C2, grid)
+    return float(values.max()), float(grid[values.argmax()])
 
 
 @dataclass

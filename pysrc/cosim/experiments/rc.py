@@ -64,18 +64,42 @@ def scaled(params: dict, factor: float) -> dict:
     return {**params, **{n: params[n] * factor for n in ("m1", "m2", "k1", "k2", "k3")}}
 
 
+def change_from_period1(first: float, later: float) -> str:
+    """Words for how an error changed from period 1: "6.0x below period 1", "grew 1.1x from
+    period 1", or "unchanged from period 1" within +/-5 %."""
+    ratio = later / first
+    if ratio < 0.95:
+        return f"{1 / ratio:.1f}x below period 1"
+    if ratio > 1.05:
+        return f"grew {ratio:.2f}x from period 1"
+    return f"unchanged from period 1 ({ratio:.2f}x)"
+
+
 def tracking_rows(prefix: str, run: Run, note: str = "") -> list[Row]:
-    reduction = run.rms[0] / run.rms[-1]
+    last = slice(len(run.time) - 1 - SAMPLES, len(run.time) - 1)
+    peak_reference = metrics.peak_abs(run.reference[last])
+    output_over = 100 * (metrics.peak_abs(run.output[last]) / peak_reference - 1)
+    peak_voltage, peak_voltage_last = metrics.peak_abs(run.voltage), metrics.peak_abs(run.voltage[last])
+    k_peak = int(np.argmax(np.abs(run.voltage)))
+
+    def driver(value):
+        return "exceeds the +/-5 V driver" if value > DRIVER_LIMIT_V else "within the +/-5 V driver"
+
     return [
         Row(f"{prefix}.rms_error.period1", "m", None, float(run.rms[0]), "", note),
         Row(f"{prefix}.rms_error.period2", "m", None, float(run.rms[1]),
-            f"{run.rms[0] / run.rms[1]:.1f}x below period 1", note),
+            change_from_period1(run.rms[0], run.rms[1]), note),
         Row(f"{prefix}.rms_error.period10", "m", None, float(run.rms[-1]),
-            f"{reduction:.1f}x below period 1", note),
+            change_from_period1(run.rms[0], run.rms[-1]), note),
         Row(f"{prefix}.max_error.period10", "m", None, float(run.max[-1]), "", note),
-        Row(f"{prefix}.peak_voltage", "V", None, metrics.peak_abs(run.voltage),
-            "exceeds the +/-5 V driver" if metrics.peak_abs(run.voltage) > DRIVER_LIMIT_V
-            else "within the +/-5 V driver", "the paper ignores the driver limit"),
+        Row(f"{prefix}.output_peak_over_reference", "%", None, output_over,
+            "overshoots the reference" if output_over > 5 else "",
+            f"{note}; max |x1| / max |r| - 1 in period 10 (reference peak {peak_reference:.3g} m)"),
+        Row(f"{prefix}.peak_voltage", "V", None, peak_voltage, driver(peak_voltage),
+            f"largest |u| of the run, at t = {run.time[k_peak]:.3g} s; the paper ignores the "
+            "driver limit"),
+        Row(f"{prefix}.peak_voltage.period10", "V", None, peak_voltage_last, driver(peak_voltage_last),
+            "largest |u| in period 10, after learning"),
     ]
 
 
@@ -92,10 +116,14 @@ def run(out_dir: Path, controller: str | None = None) -> tuple[list[Row], str, l
     rows: list[Row] = []
     series: dict[str, np.ndarray] = {}
     written: list[str] = []
+    rows += paper000.paper_text_rows()
     for set_name, params in table1_readings.READINGS.items():
         name = None if set_name == "table1" else set_name
         rows += paper000.design_rows(params, name)
         if set_name in SIMULATED_SETS:
+            robust = "rc.robust." if name is None else f"rc.{name}.robust."
+            rows += paper000.regeneration_grid_rows(
+                robust, two_mass.discrete_plant(scaled(params, 0.8), STEP_S))
             rows += _tracking(out_dir, name, params, series, written)
     figures.per_period_figure(out_dir / "error_per_period.png", series)
     written.append("error_per_period.png")
@@ -138,8 +166,10 @@ def _tracking(out_dir, set_name, params, series, written) -> list[Row]:
         rows += tracking_rows(prefix, run_, notes[prefix])
     for prefix in gains:
         lag = lag_ms(runs[prefix])
-        rows.append(Row(f"{prefix}.lag", "ms", None, lag, "visible lag (Fig. 6)" if lag > 10 else "",
-                        "delay of x1 behind r in period 10 (circular cross-correlation)"))
+        rows.append(Row(f"{prefix}.lag", "ms", "visible lag", lag,
+                        "as paper (visible lag, Fig. 6)" if lag > 10 else "differs (no visible lag)",
+                        "delay of x1 behind r in period 10 (circular cross-correlation); "
+                        "'visible': more than 10 ms"))
     rows.append(Row(f"{rc}.lag", "ms", None, lag_ms(runs[rc]), "", "the repetitive loop, for comparison"))
     suffix = "" if set_name is None else f"_{set_name}"
     pictures = {f"fig4_rc_tracking{suffix}.png": (rc, f"Fig. 4: repetitive control, {label}"),
@@ -166,7 +196,20 @@ def _swapped(out_dir: Path, controller: str) -> tuple[list[Row], str, list[str]]
     figures.tracking_figure(out_dir / figure, nominal.time, nominal.reference, nominal.output,
                             f"Paper 000 loop with the {controller} controller")
     rows = tracking_rows(controller, nominal) + tracking_rows(f"{controller}.robust", robust)
-    return rows, f"Paper 000's loop with the controller FMU swapped to `{controller}`.", [figure]
+    text = f"Paper 000's loop with the controller FMU swapped to `{controller}`, on Table 1."
+    if controller == "lq":
+        # the LQController FMU's start values are the paper's printed K and Nbar
+        sys = two_mass.continuous_plant(two_mass.TABLE1)
+        dc = lq.PRINTED_NBAR * float(np.real(lq.closed_loop(sys, lq.PRINTED_K).dcgain()))
+        over = next(r.ours for r in rows if r.metric == "lq.output_peak_over_reference")
+        rows.append(Row("lq.printed_design.dc_gain", "", None, dc, "not unit DC gain",
+                        "DC gain r -> x1 of the printed K and Nbar = 721.03 on Table 1"))
+        text += (f" The FMU runs its start values, the paper's printed K and Nbar = 721.03."
+                 f" On Table 1 they give a DC gain r -> x1 of {dc:.3g}, not 1, so x1 overshoots "
+                 f"the reference: its peak is {over:.0f} % above the reference's "
+                 "(`lq.output_peak_over_reference`). The printed K belongs to another reading of "
+                 "Table 1 (see `cosim run rc`).")
+    return rows, text, [figure]
 
 
 _TEXT = """
@@ -184,8 +227,23 @@ it is co-simulated too, its rows carry its name. `coupling_spring_784` reproduce
 (design rows). The search and the readings tried are in `cosim/design/table1_readings.py`.
 
 Read with the numbers: the paper ignores the driver's +/-5 V; its 1 m reference needs many times
-that just to hold against the springs (`holding_voltage`), so with the limit on the loop cannot
-track at all (`rc.limited.*`). Scaling masses and springs by 0.8 leaves A unchanged and raises only
-the input gain M/m1 by 25 %, which is why the robust run differs little. The printed prefilter
-721.03 is our unit-DC-gain Nbar times M/m1; with it the printed design has a DC gain of about 2.
+that just to hold against the springs (`holding_voltage`), and after learning the loop still
+asks for about 80 V (`peak_voltage.period10`; the 30 kV of `peak_voltage` is C1's first sample,
+75637.5 V/m times r(0) = 0.4 m), so with the limit on the loop cannot track at all
+(`rc.limited.*`). Scaling masses and springs by 0.8 leaves A unchanged and raises only the input
+gain M/m1 by 25 %, which is why the robust run differs little; its regeneration spectrum peaks
+sharply at the C1 loop's resonance (20.42 rad/s), so its maximum is given on a stated grid and
+again on a 10x finer one (`rc.robust.regeneration_spectrum.*`). The printed prefilter 721.03 is
+our unit-DC-gain Nbar times M/m1; with our K it gives a DC gain of 2.24, with the printed K on
+Table 1 of 1.54 (`lq.printed_design.dc_gain`: x1 overshoots the reference by about 54 %).
+
+The paper against itself (rows `rc.reference.*`, `rc.motor.*`, `rc.plant.frequency_sum`):
+eq. 27 written, as printed, with the sample index k and w = 2 pi / L = pi is constant
+(sin(pi k) = 0, cos(2 pi k) = 1): every experiment reads w k as w t, t = k T, the 2 s periodic
+signal the figures show. Fig. 6's caption, "r(k) = sin(wk) + 0.4{sin(2wk)} + cos(2wk)", closes the
+bracket early and is 0.6 m away from eq. 27; all runs use eq. 27. The motor paragraph says the
+driver's +/-5 V gives at most 6.5 "Kg/cm" (kgf cm) of torque and that the voltage-to-torque
+constant is 5.59; 6.5 kgf cm / 5 V is 0.127 N m/V, and M = 5.59 N/V of Table 1 fits that torque
+only through a pinion of 22.8 mm radius, which the paper does not give. The printed Phi_p implies
+w1^2 + w2^2 = 800 rad^2/s^2 (+/- 50 from its rounding); Table 1 gives 575, the matching reading 811.
 """
