@@ -159,8 +159,22 @@ def test_design_rows_cover_the_printed_numbers():
                    "heavy_tool.freq_m20.klmin", "heavy_tool.gain_m20.paper_rule",
                    "benchmark.klmin_stability", "benchmark.klmin_spring_error"]:
         key = f"pid.sec31.{metric}" if not metric.startswith("benchmark") else f"pid.{metric}"
-        assert rows[key].verdict == "matches", key
-    assert rows["pid.sec31.heavy_tool.gain_m20.klmin"].verdict == "differs"
+        assert rows[key].status == "reproduced", key
+    assert rows["pid.sec31.heavy_tool.gain_m20.klmin"].status == "differs"
+
+
+def test_controller_at_the_paper_gain_and_the_omega_gap_to_its_printed_digit():
+    rows = {r.metric: r for r in pid.design_rows()}
+    # independent: K_D (s - z)(s - conj z) expanded, z = -0.4 + 0.4i, K_D = m1 K_L = 4.70
+    kd, kp, ki = 4.70 * np.real(np.poly([-0.4 + 0.4j, -0.4 - 0.4j]))
+    for name, value in (("kd", kd), ("kp", kp), ("ki", ki)):
+        assert rows[f"pid.benchmark.at_paper_gain.{name}"].ours == pytest.approx(value, rel=1e-12)
+        assert rows[f"pid.benchmark.at_paper_gain.{name}"].status == "reproduced"
+    assert rows["pid.benchmark.kd"].ours < 4.6
+    # the gap at our gain rounds to 0.8 (printed 0.7); at the paper's gain to 0.7
+    assert round(rows["pid.benchmark.omega_gap"].ours, 1) == 0.8
+    assert rows["pid.benchmark.omega_gap"].status == "differs"
+    assert rows["pid.benchmark.at_paper_gain.omega_gap"].status == "reproduced"
 
 
 # ---- bad input -------------------------------------------------------------------------------

@@ -41,7 +41,7 @@ import control
 import numpy as np
 from scipy import optimize
 
-from cosim.report import Row, verdict
+from cosim.report import Row, printed_digits_verdict, verdict
 
 
 class NoFeasibleGainError(ValueError):
@@ -591,6 +591,16 @@ def _benchmark_rows() -> list[Row]:
         Row("pid.benchmark.ki", "N/(m s)", 1.50, design.ki, verdict(1.50, design.ki, 0.005),
             "K_i = 0.32 K_D (eq. 22)"),
     ]
+    # G_c at the paper's own gain, beside ours: the printed (4.70 s^2 + 3.76 s + 1.50)/s
+    paper_kp, paper_ki, paper_kd = pid_gains(BENCHMARK.m1 * paper_gain / BENCHMARK.gain,
+                                             BENCHMARK_ZERO)
+    for name, unit, paper, value, decimals in (("kd", "N s/m", 4.70, paper_kd, 2),
+                                               ("kp", "N/m", 3.76, paper_kp, 2),
+                                               ("ki", "N/(m s)", 1.50, paper_ki, 2)):
+        rows.append(Row(f"pid.benchmark.at_paper_gain.{name}", unit, paper, value,
+                        printed_digits_verdict(paper, value, decimals),
+                        f"G_c of eq. 12 at the paper's K_L = {paper_gain:.2f} (ours at "
+                        f"{design.kl:.4g}: row pid.benchmark.{name})"))
     for name, paper, value, unit, tolerance in [
             ("pc1_real", -0.0756, ours.pole.real, "rad/s", 0.005),
             ("pc1_imag", 0.9016, ours.pole.imag, "rad/s", 0.0005),
@@ -609,10 +619,10 @@ def _benchmark_rows() -> list[Row]:
                         verdict(paper, value, tolerance),
                         "the same quantity at the paper's K_L = 4.70: its printed values follow"))
     paper_gap = 100.0 * (at_paper.omega_c - at_paper.omega_r) / at_paper.omega_c
-    rows.append(Row("pid.benchmark.omega_gap", "%", 0.7, gap, verdict(0.7, gap, 0.1),
-                    "(omega_c - omega_r) / omega_c at our K_L"))
+    rows.append(Row("pid.benchmark.omega_gap", "%", 0.7, gap, printed_digits_verdict(0.7, gap, 1),
+                    "(omega_c - omega_r) / omega_c at our K_L; judged to the printed digit"))
     rows.append(Row("pid.benchmark.at_paper_gain.omega_gap", "%", 0.7, paper_gap,
-                    verdict(0.7, paper_gap, 0.1), "the same at the paper's K_L = 4.70"))
+                    printed_digits_verdict(0.7, paper_gap, 1), "the same at the paper's K_L = 4.70"))
     for index, crossing in enumerate(design.crossings, start=1):
         rows.append(Row(f"pid.benchmark.pc{index}_gain", "1/s", None, crossing.gain, "",
                         f"P_C{index} = {crossing.pole.real:.4f}{crossing.pole.imag:+.4f}i on "

@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 from ..design import pid
 from ..loops_pid import BENCHMARK_REFERENCE, move_time, pid_gains, shaped_pid_loop
 from ..master import Result, simulate
-from ..report import Row
+from ..report import Row, verdict
 
 TRAVEL_M = BENCHMARK_REFERENCE["x_f"]
 F_MAX_N = BENCHMARK_REFERENCE["F_peak"]
@@ -181,7 +181,7 @@ def _move_rows(shaped: dict[str, Move], bang_bang: dict[str, Move]) -> list[Row]
             "T_f at which the peak-scaled shaped force travels x_f = 10 m (10 terms, rho = 100)"),
         Row("pid.bang_bang.move_time", "s", None, rival.move_time, "",
             "2 sqrt(x_f (m1 + m2) / F_peak), the time-optimal move of the same peak force"),
-        Row("pid.shaped.peak_force", "N", F_MAX_N, peak_force, _close(F_MAX_N, peak_force, 1e-3),
+        Row("pid.shaped.peak_force", "N", F_MAX_N, peak_force, verdict(F_MAX_N, peak_force, 1e-3),
             "largest recorded |F_ref|: the profile is scaled to F_peak = F_max"),
         Row("pid.cosim.reference.force_at_ends", "N", None, float(np.max(np.abs(nominal.force[ends]))),
             "", "largest |F_ref| at t = 0 and at the last sample of the move (t <= T_f)"),
@@ -208,8 +208,9 @@ def _move_rows(shaped: dict[str, Move], bang_bang: dict[str, Move]) -> list[Row]
         for mass in ("x1", "x2"):
             undershoot = ours_move.undershoot_pct(getattr(ours_move, mass))
             paper = PAPER_UNDERSHOOT_PCT if case == "nominal" else None
-            verdict = f"{paper / undershoot:.0f}x below the paper's" if paper and undershoot > 0 else ""
-            rows.append(Row(f"pid.cosim.undershoot_pct.{mass}.{case}", "%", paper, undershoot, verdict,
+            judgement = (f"differs ({paper / undershoot:.0f}x below the paper's 'about "
+                       f"{PAPER_UNDERSHOOT_PCT:g} %')" if paper and undershoot > 0 else "")
+            rows.append(Row(f"pid.cosim.undershoot_pct.{mass}.{case}", "%", paper, undershoot, judgement,
                             f"(x_f - min {mass}) / x_f after the move, shaped, {spring}"))
     for mass in ("x1", "x2"):
         for label, move_ in (("shaped", nominal), ("bang_bang", rival)):
@@ -227,10 +228,6 @@ def _move_rows(shaped: dict[str, Move], bang_bang: dict[str, Move]) -> list[Row]
             "max |u_real|, bang-bang, nominal"),
     ]
     return rows
-
-
-def _close(paper: float, ours: float, tolerance: float) -> str:
-    return "matches" if abs(ours - paper) <= tolerance * abs(paper) else "differs"
 
 
 def _limit_verdict(peak: float) -> str:
@@ -424,6 +421,9 @@ u = G_c(r - x1) + F_ref, r the force integrated twice over m1 + m2.
 Design: rows `pid.sec31.*` and `pid.benchmark.*` (section 3.1 and Fig. 11). The loops run with our
 design, K_D = {design.kd:.4f} N s/m (Kp = {design.kp:.4f}, Ki = {design.ki:.4f}), the exact gain at which
 |P_CL| reaches 0.9 |Z_P|; the printed 4.70 lies past that boundary (`pid.benchmark.closeness_gain`).
+At the paper's gain the same zero gives its printed G_c = (4.70 s^2 + 3.76 s + 1.50)/s
+(`pid.benchmark.at_paper_gain.kd`, `.kp`, `.ki`: K_i = 1.504) and its pole numbers, omega gap 0.70 %
+included; at ours the gap is 0.76 %, which rounds to 0.8, not to the printed 0.7.
 
 Shaped input: eq. 10 with alpha_i = 2 x_i (tan x_i = x_i), which makes the force and the velocity
 exactly zero at both ends of the move for any coefficients; 10 terms and rho = 100, neither given
