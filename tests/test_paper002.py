@@ -9,8 +9,10 @@ import pytest
 
 from cosim.design import ccc as model
 from cosim.design.ccc import GAIN_SETS, OVERSHOOT_ANGLE_Y_DEG, TUNING_ANGLE_DEG
+from cosim.design.ccc_tuning import CONSTRAINT_TOLERANCE
 from cosim.experiments import ccc
 from cosim.report import write_report
+from cosim.loops_contour import path_duration
 from cosim.testing import assert_below
 
 SETS = ("uncoupled", "trial", "paper_optimal", "ours")
@@ -25,7 +27,8 @@ def report(fmu_dir, tmp_path_factory):
     write_report(out, "ccc", rows, text, figure_names)
     data = json.loads((out / "metrics.json").read_text())
     order = [row["metric"] for row in data["rows"]]
-    return out, order, {row["metric"]: row for row in data["rows"]}, figure_names
+    rows = {row["metric"]: row for row in data["rows"] + data["run"]["rows"]}
+    return out, order, rows, figure_names
 
 
 def ours(rows, metric):
@@ -54,9 +57,11 @@ def test_the_issue_rows_exist_for_every_gain_set(report):
         for metric in (f"ccc.kharitonov.{name}", f"ccc.circle.max_contour_error.{name}",
                        f"ccc.corner.max_contour_error.{name}", f"ccc.corner.overshoot.{name}"):
             assert metric in rows
-    for metric in ("ccc.sqp.objective", "ccc.sqp.evaluations", "ccc.sqp.wall_time",
+    for metric in ("ccc.sqp.objective", "ccc.sqp.evaluations", "run.ccc.sqp.wall_time",
                    *(f"ccc.sqp.constraint.g{i}" for i in range(1, 7))):
         assert metric in rows
+    # machine timings are run information, not paper rows
+    assert "run.ccc.sqp.wall_time" not in order and "ccc.sqp.wall_time" not in rows
 
 
 def test_the_uncoupled_set_runs_on_two_pid_fmus_and_the_others_on_the_ccc_fmu():
@@ -96,7 +101,7 @@ def test_the_sqp_optimum_beats_the_initial_design(report):
     _, _, rows, _ = report
     assert ours(rows, "ccc.sqp.objective") < 1.0  # F = 1 at the initial design
     for i in range(1, 7):
-        assert ours(rows, f"ccc.sqp.constraint.g{i}") <= 0
+        assert ours(rows, f"ccc.sqp.constraint.g{i}") <= CONSTRAINT_TOLERANCE
     assert ours(rows, "ccc.kharitonov.ours") == "stable"
     assert (ours(rows, "ccc.linear45.max_contour_error.ours.cosim")
             < ours(rows, "ccc.linear45.max_contour_error.uncoupled.cosim"))
@@ -162,3 +167,73 @@ def test_figures_and_report_are_written(report):
     for name in figure_names:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({name})" in text
+
+
+def test_verdicts_are_judged_on_the_continuous_model_not_on_the_1_ms_step(report, fmu_dir):
+    _, _, rows, _ = report
+    for name in ("uncoupled", "paper_optimal"):
+        for key in ("settling_x", "settling_y"):
+            model_row, cosim_row = rows[f"ccc.{key}.{name}.model"], rows[f"ccc.{key}.{name}.cosim"]
+            assert cosim_row["status"] == "not_comparable"
+            # 16-19 % from the printed 0.025 s (0.024 / 0.026): the continuous value differs
+            assert model_row["status"] == "differs"
+            assert abs(model_row["ours"] / model_row["paper"] - 1) > 0.1
+    # independent of the report: the same FMUs at 0.1 ms approach the continuous value, not the
+    # 1 ms one
+    t, x = ccc.step_response("uncoupled", GAIN_SETS["uncoupled"], "x", TUNING_ANGLE_DEG, 1e-4)
+    fine = model.settling_time(t, x)
+    assert fine == pytest.approx(ours(rows, "ccc.settling_x.uncoupled.model"), rel=0.02)
+    assert abs(fine - ours(rows, "ccc.settling_x.uncoupled.cosim")) > 0.002
+
+
+def test_circle_reductions_say_what_they_compare(report):
+    _, _, rows, _ = report
+    assert rows["ccc.circle.reduction.trial"]["status"] == "not_comparable"
+    assert "experiment" in rows["ccc.circle.reduction.trial"]["verdict"]
+    # the paper's simulated reduction: 17 um -> below 1 um
+    assert rows["ccc.circle.reduction.paper_optimal"]["paper"] == f"> {round(100 * 16 / 17, 1):g}"
+    assert rows["ccc.circle.reduction.paper_optimal"]["status"] == "differs"
+
+
+def test_corner_and_circle_on_the_continuous_model_beside_the_1_ms_loop(report):
+    _, order, rows, _ = report
+    for name in SETS:
+        for metric in (f"ccc.circle.max_contour_error.{name}", f"ccc.corner.max_contour_error.{name}"):
+            assert isinstance(ours(rows, metric + ".model"), float)
+        # the 1 ms loop's corner error is 15-40 % below the continuous loop's
+        cut = 1 - (ours(rows, f"ccc.corner.max_contour_error.{name}")
+                   / ours(rows, f"ccc.corner.max_contour_error.{name}.model"))
+        assert 0.15 < cut < 0.4, (name, cut)
+        # eq. 9 on the true circle runs too, its rows next to the polygon's
+        assert isinstance(ours(rows, f"ccc.circle_eq9.max_contour_error.{name}"), float)
+    assert order.index("ccc.circle.max_contour_error.uncoupled") == \
+        order.index("ccc.circle.max_contour_error.uncoupled.model") + 1
+
+
+def test_continuous_corner_agrees_with_the_fmu_loop_at_a_tenth_of_the_step(report, fmu_dir):
+    """Independent of contour_paths: the FMU loop at h = 0.1 ms (controllers sampled at 0.1 ms)."""
+    _, _, rows, _ = report
+    from cosim.master import simulate
+    from cosim.system import System
+    for name in ("uncoupled", "trial"):
+        system = ccc.loop(name, GAIN_SETS[name], "corner")
+        components = {key: c.with_parameters(sample_time=1e-4) if key.startswith("ctrl") else c
+                      for key, c in system.components.items()}
+        result = simulate(System(components, system.connections, 1e-4),
+                          stop_time=path_duration("corner") + ccc.CORNER_SETTLE_S)
+        distance = 1e3 * np.max(ccc.corner_distance(result["x.p"], result["y.p"]))
+        assert distance == pytest.approx(ours(rows, f"ccc.corner.max_contour_error.{name}.model"), rel=0.05)
+    # the trial set's 26 um overshoot at 1 ms is the sampling's: below 5 um at 0.1 ms
+    assert 1e3 * (np.max(result["x.p"]) - 20.0) < 5.0 < ours(rows, "ccc.corner.overshoot.trial")
+
+
+def test_case_b_as_printed_is_not_what_the_text_says(report):
+    _, _, rows, _ = report
+    row = rows["ccc.case_B.parameters"]
+    assert row["status"] == "paper_inconsistent"
+    # independent: printed case B against Table 2
+    assert 570.5 / 613.4 - 1 == pytest.approx(-0.07, abs=5e-4)
+    assert 454.1 / 488.3 - 1 == pytest.approx(-0.07, abs=5e-4)
+    assert "n_x -7.0 %" in row["ours"] and "n_y -7.0 %" in row["ours"] and "m_y +0.0 %" in row["ours"]
+    for name in ("paper_optimal", "ours"):
+        assert isinstance(ours(rows, f"ccc.circle.max_contour_error.{name}.case_B_as_text"), float)

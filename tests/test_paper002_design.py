@@ -304,3 +304,52 @@ def test_design_rows(tuning):
     by_name = {row.metric: row for row in rows}
     assert by_name["ccc.linear45.max_contour_error.uncoupled.model"].paper == 0.0138
     assert by_name["ccc.kharitonov.ours"].ours == "stable"
+
+
+def test_continuous_path_runs_are_eq11_on_a_line_and_an_ode_solver_on_the_polygon():
+    from scipy.integrate import solve_ivp
+
+    from cosim.design import contour_paths
+    gains = GAIN_SETS["paper_optimal"]
+    # a 45 deg line: the block realisation integrated exactly equals eq. 11's companion form
+    line = contour_paths.run_path(gains, [contour_paths.Segment((0.0, 0.0), math.pi / 4, 0.2, 50.0)])
+    eps = (-(line.xc - line.xp) + (line.yc - line.yp)) * math.sin(math.pi / 4)
+    _, eps_eq11 = linear_contour_error(gains)
+    assert np.max(np.abs(eps - eps_eq11)) < 1e-9
+    # the first 40 chords of the 1024-gon: an adaptive ODE solver, segment by segment
+    segments = contour_paths.polygon_segments()[:40]
+    run = contour_paths.run_path(gains, segments)
+    state, t0, ends = np.zeros(14), 0.0, []
+    for segment in segments:
+        A = contour_paths.loop_matrix(gains, segment.theta)
+        state[10:12] = segment.start
+        state[12:14] = segment.speed * math.cos(segment.theta), segment.speed * math.sin(segment.theta)
+        solution = solve_ivp(lambda t, z: A @ z, (t0, t0 + segment.duration), state, method="Radau",
+                             rtol=1e-10, atol=1e-13)
+        state, t0 = solution.y[:, -1], t0 + segment.duration
+        ends.append((t0, state[0], state[2]))
+    for t_end, x_end, y_end in ends[::8]:
+        k = int(np.argmin(np.abs(run.time - t_end)))
+        if abs(run.time[k] - t_end) < 1e-9:
+            assert run.xp[k] == pytest.approx(x_end, abs=1e-8)
+            assert run.yp[k] == pytest.approx(y_end, abs=1e-8)
+    # the run's samples are on the 0.1 ms grid and cover the path
+    assert np.allclose(np.diff(run.time), contour_paths.SAMPLE_S)
+    assert run.time[-1] <= t0 < run.time[-1] + contour_paths.SAMPLE_S
+
+
+def test_the_overshoot_horizon_holds_the_peak(tuning):
+    """Max over OVERSHOOT_HORIZON_S equals the max over 20 s, from python-control's simulation of
+    the well-scaled block model (not the doubling of _sampled_outputs)."""
+    import control as ct
+
+    from cosim.design.ccc import OVERSHOOT_HORIZON_S
+    for gains in (*GAIN_SETS.values(), tuning.gains):
+        for angle, index in ((85.0, 0), (5.0, 1)):
+            loop = closed_loop_blocks(gains, angle)
+            long = np.arange(0.0, 20.0, 1e-3)
+            response = ct.step_response(loop, T=long, input=index, output=index).outputs
+            _, x, y = step_responses(gains, angle, horizon=OVERSHOOT_HORIZON_S)
+            ours = (x if index == 0 else y).max()
+            # nothing after the horizon rises above the peak inside it
+            assert response[long > OVERSHOOT_HORIZON_S].max() <= ours + 1e-9

@@ -11,6 +11,9 @@ def test_status_follows_the_verdict_or_is_given():
     assert Row("a", "", 1.0, 1.5, verdict(1.0, 1.5)).status == "differs"
     assert Row("a", "", 1.0, 2.0, "paper inconsistent with Table 1").status == "paper_inconsistent"
     assert Row("a", "", None, 2.0).status == "new"
+    assert Row("a", "", "< 1", 0.7, "holds (< 1)").status == "reproduced"
+    # a sweep's share is our number, whatever its words
+    assert Row("a", "%", None, 0.0, "holds in no sample").status == "new"
     assert Row("a", "", 1.0, 2.0, "simulation vs experiment", status="not_comparable").status \
         == "not_comparable"
     with pytest.raises(ValueError, match="status"):

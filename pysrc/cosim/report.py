@@ -41,9 +41,8 @@ TOLERANCE_TEXT = (
 RUN_PREFIX = "run."
 
 #: verdict prefix -> status, for rows whose status is not given explicitly
-_VERDICT_STATUS = (("matches", "reproduced"), ("as paper", "reproduced"), ("holds", "reproduced"),
-                   ("inside unit circle", "reproduced"), ("differs", "differs"),
-                   ("fails", "differs"), ("outside unit circle", "differs"),
+_VERDICT_STATUS = (("matches", "reproduced"), ("as paper", "reproduced"),
+                   ("holds (", "reproduced"), ("holds:", "reproduced"), ("differs", "differs"),
                    ("paper inconsistent", "paper_inconsistent"),
                    ("not comparable", "not_comparable"))
 

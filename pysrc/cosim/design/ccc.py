@@ -116,9 +116,14 @@ OVERSHOOT_ANGLE_Y_DEG = 5.0
 FEEDRATE_M_PER_MIN = 3.0
 PLANT_UNCERTAINTY = 0.07
 
-#: response grid of every time-domain metric: 0.2 s is eight times the printed settling time
+#: response grid of the time-domain metrics: 0.2 s is eight times the printed settling time
 TIME_STEP_S = 1e-4
 HORIZON_S = 0.2
+#: the overshoot steps (eq. 17, g5 and g6 of eq. 18) run longer: their peak is the slow
+#: pole-zero pair's, at 0.26-0.33 s for the paper's gain sets and ours, past 0.2 s. 0.5 s is
+#: 1.5 times the latest of those peaks; the tests check that the maximum over 0.5 s equals the
+#: maximum over 20 s for every gain set (after its peak the response falls monotonically).
+OVERSHOOT_HORIZON_S = 0.5
 
 
 def _check_angle(theta_deg) -> None:
@@ -360,26 +365,31 @@ def _sampled_outputs(A, B, C, u_start, u_slope, dt: float, n_samples: int) -> np
     step = _expm(aug * dt)
     traj = np.concatenate([np.zeros((n, u_start.shape[1])), u_start, u_slope])[None]
     with np.errstate(over="ignore", invalid="ignore"):
-        # doubling: traj holds z_0..z_{L-1}; appending step^L z_0..z_{L-1} doubles it
+        # doubling: traj holds z_0..z_{L-1}; appending step^L z_0..z_{L-1} doubles it (the last
+        # round appends only the samples still missing)
         while traj.shape[0] < n_samples:
-            traj = np.concatenate([traj, step @ traj])
+            missing = n_samples - traj.shape[0]
+            traj = np.concatenate([traj, step @ traj[:missing]])
             step = step @ step
         y = np.einsum("ij,kjc->kic", C, traj[:n_samples, :n])
     return np.nan_to_num(y, nan=1e300, posinf=1e300, neginf=-1e300)
 
 
-def _time_grid() -> np.ndarray:
-    return np.arange(int(round(HORIZON_S / TIME_STEP_S)) + 1) * TIME_STEP_S
+def _time_grid(horizon: float = HORIZON_S) -> np.ndarray:
+    return np.arange(int(round(horizon / TIME_STEP_S)) + 1) * TIME_STEP_S
 
 
-def step_responses(gains: CCCGains, theta_deg: float, plant: XYPlant = PLANT):
-    """Unit step on x_c alone and on y_c alone at path angle ``theta_deg``.
+def step_responses(gains: CCCGains, theta_deg: float, plant: XYPlant = PLANT,
+                   horizon: float = HORIZON_S):
+    """Unit step on x_c alone and on y_c alone at path angle ``theta_deg``, over ``horizon`` s.
 
-    Returns (t, x_p for the x_c step, y_p for the y_c step), each shape (N,), N = HORIZON_S /
+    Returns (t, x_p for the x_c step, y_p for the y_c step), each shape (N,), N = horizon /
     TIME_STEP_S + 1. The steady state of every stable loop is 1 mm (the plant integrates).
     """
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"horizon must be in (0, inf) s, got {horizon!r}")
     A, B, C = eq11_matrices(eq11_coefficients(gains, theta_deg, plant))
-    t = _time_grid()
+    t = _time_grid(horizon)
     y = _sampled_outputs(A, B, C, np.eye(2), np.zeros((2, 2)), TIME_STEP_S, t.size)
     return t, y[:, 0, 0], y[:, 1, 1]
 
@@ -445,8 +455,8 @@ class ModelMetrics:
     """The Table 4 performance of one gain set on the linear model (eq. 11).
 
     max_contour_error_mm: max |eps| of the 45 deg move at 3 m/min; settling_x_s, settling_y_s:
-    eq. 15 for unit steps at 45 deg; overshoot_x85_pct, overshoot_y5_pct: eq. 17 for unit steps
-    on x at 85 deg and y at 5 deg. stable: every one of the three loops has all roots of eq. 12
+    eq. 15 for unit steps at 45 deg (over HORIZON_S); overshoot_x85_pct, overshoot_y5_pct:
+    eq. 17 for unit steps on x at 85 deg and y at 5 deg (over OVERSHOOT_HORIZON_S). stable: every one of the three loops has all roots of eq. 12
     in the open left half plane; where not, the responses diverge and the metrics are inf.
     max_real_part: largest root real part over the three angles (1/s). band_settling_x_s,
     band_settling_y_s: the 2 % settling times of the same 45 deg steps (equal to eq. 15's where
@@ -472,7 +482,7 @@ def model_metrics(gains: CCCGains, plant: XYPlant = PLANT,
                   finite_horizon: bool = False) -> ModelMetrics:
     """Table 4 metrics of ``gains`` (see ``ModelMetrics``).
 
-    finite_horizon: report the values measured on the 0.2 s grid even for unstable loops
+    finite_horizon: report the values measured on the finite grids even for unstable loops
     (what an optimiser needs: finite and continuous), instead of inf.
     """
     _check_feedrate(feedrate_m_per_min)
@@ -484,8 +494,8 @@ def model_metrics(gains: CCCGains, plant: XYPlant = PLANT,
                             math.inf, math.inf)
     _, eps = linear_contour_error(gains, TUNING_ANGLE_DEG, feedrate_m_per_min, plant)
     t, x45, y45 = step_responses(gains, TUNING_ANGLE_DEG, plant)
-    _, x85, _ = step_responses(gains, OVERSHOOT_ANGLE_X_DEG, plant)
-    _, _, y5 = step_responses(gains, OVERSHOOT_ANGLE_Y_DEG, plant)
+    _, x85, _ = step_responses(gains, OVERSHOOT_ANGLE_X_DEG, plant, OVERSHOOT_HORIZON_S)
+    _, _, y5 = step_responses(gains, OVERSHOOT_ANGLE_Y_DEG, plant, OVERSHOOT_HORIZON_S)
     return ModelMetrics(
         max_contour_error_mm=float(np.max(np.abs(eps))),
         settling_x_s=settling_time(t, x45), settling_y_s=settling_time(t, y45),

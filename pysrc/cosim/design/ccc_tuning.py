@@ -19,8 +19,9 @@ limits or incompatible linearised constraints.
 Why M_max is not 0: with integral action every loop here is type 2 (plant integrator times PID
 integrator), and a type-2 unity-feedback loop has integral of e(t) dt = 1/K_v = 0 for a step, so
 the error must change sign: every stable design with K_i > 0 overshoots, if only by the slow
-pole-zero pair near -K_i/K_p (about 6e-4 % within 0.2 s for the initial design the paper lists
-with 0 %). The printed "0 %" is therefore read as "below the printed precision": M_max = 0.01 %.
+pole-zero pair near -K_i/K_p (about 6e-4 % for the initial design the paper lists with 0 %,
+peaking near 0.26 s: g5, g6 are measured over ``OVERSHOOT_HORIZON_S`` = 0.5 s, which holds that
+peak). The printed "0 %" is therefore read as "below the printed precision": M_max = 0.01 %.
 """
 from __future__ import annotations
 
@@ -46,6 +47,13 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
 }
 WEIGHTS = (0.5, 0.5)
 MAX_OVERSHOOT_PCT = 0.01
+#: g1..g4 ask every root strictly left of the axis by this much (1/s): "<= 0" alone lets SLSQP
+#: settle on a root at exactly 0 (e.g. K_ix = 0 makes alpha_0 vanish at theta = 0 deg). 1e-5 1/s
+#: is under 5 % of the slowest root of every printed design (-3e-4 1/s and faster).
+STABILITY_MARGIN = 1e-5
+#: an active constraint counts as met up to this (in its unit, 1/s or %): SLSQP's own accuracy,
+#: four orders below STABILITY_MARGIN
+CONSTRAINT_TOLERANCE = 1e-9
 #: SLSQP weighs constraint violations in their own units: bring g1..g4 (1/s; the slow integral
 #: poles sit near -1e-3 1/s) and g5, g6 (%) to order one
 CONSTRAINT_SCALE = np.array([1e3, 1e3, 1e3, 1e3, 1e2, 1e2])
@@ -65,7 +73,8 @@ class TuningResult:
 
     gains: the SQP optimum; objective: F at the optimum (F = 1 at the initial design);
     constraints: g1..g6 at the optimum in the paper's form g <= 0 (g1..g4: largest root real
-    part of P++, P--, P+-, P-+ in 1/s; g5, g6: overshoot minus M_max in %); metrics,
+    part of P++, P--, P+-, P-+ plus STABILITY_MARGIN in 1/s; g5, g6: overshoot minus M_max in
+    %); metrics,
     initial_metrics: Table 4 performance; n_evaluations: distinct model evaluations (objective
     and constraints share one); n_iterations: SQP iterations; wall_time_s: wall-clock time.
     """
@@ -86,7 +95,8 @@ class TuningResult:
 
     @property
     def feasible(self) -> bool:
-        return all(value <= 0 for value in self.constraints.values())
+        """Every g <= CONSTRAINT_TOLERANCE (SLSQP meets active constraints to ~1e-13)."""
+        return all(value <= CONSTRAINT_TOLERANCE for value in self.constraints.values())
 
 
 class _Problem:
@@ -132,7 +142,8 @@ class _Problem:
             ts = min(metrics.settling_x_s, HORIZON_S) + min(metrics.settling_y_s, HORIZON_S)
             objective = (WEIGHTS[0] * metrics.max_contour_error_mm / self.eps0
                          + WEIGHTS[1] * ts / self.ts0)
-            g = np.array([kh.max_real_part[name] for name in ("K2", "K1", "K4", "K3")]
+            g = np.array([kh.max_real_part[name] + STABILITY_MARGIN
+                          for name in ("K2", "K1", "K4", "K3")]
                          + [metrics.overshoot_x85_pct - self.max_overshoot_pct,
                             metrics.overshoot_y5_pct - self.max_overshoot_pct])
             self.cache[key] = (float(objective), g)
@@ -268,14 +279,15 @@ def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -
             note="F of the paper's optimal gains on our model"),
     ]
     rows += [Row(metric=f"ccc.sqp.constraint.{name}", unit="1/s" if i < 4 else "%", paper=None,
-                 ours=value, verdict="satisfied" if value <= 0 else "violated",
-                 note=("largest real part of " + PAPER_NAMES[("K2", "K1", "K4", "K3")[i]]) if i < 4
+                 ours=value, verdict="satisfied" if value <= CONSTRAINT_TOLERANCE else "violated",
+                 note=("largest real part of " + PAPER_NAMES[("K2", "K1", "K4", "K3")[i]]
+                       + f" plus the margin {STABILITY_MARGIN:g} 1/s") if i < 4
                  else f"overshoot minus M_max = {tuning.max_overshoot_pct} %")
              for i, (name, value) in enumerate(tuning.constraints.items())]
     rows += [
         Row(metric="ccc.sqp.evaluations", unit="", paper=None, ours=tuning.n_evaluations,
             verdict="", note=f"{tuning.n_iterations} SLSQP iterations; {tuning.message}"),
-        Row(metric="ccc.sqp.wall_time", unit="s", paper=None, ours=tuning.wall_time_s,
-            verdict="under 10 s" if tuning.wall_time_s < 10 else "over 10 s"),
+        Row(metric="run.ccc.sqp.wall_time", unit="s", paper=None, ours=tuning.wall_time_s,
+            note="wall-clock time of our SQP on this machine (benchmark target: under 10 s)"),
     ]
     return rows

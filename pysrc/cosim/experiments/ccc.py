@@ -21,13 +21,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..design import ccc as model  # noqa: E402
+from ..design import contour_paths  # noqa: E402
 from ..design.ccc import (GAIN_SETS, HORIZON_S, OVERSHOOT_ANGLE_X_DEG,  # noqa: E402
-                          OVERSHOOT_ANGLE_Y_DEG, TUNING_ANGLE_DEG, CCCGains)
+                          OVERSHOOT_ANGLE_Y_DEG, OVERSHOOT_HORIZON_S, PLANT, TUNING_ANGLE_DEG,
+                          CCCGains, XYPlant)
 from ..design.ccc_tuning import (DEFAULT_BOUNDS, MAX_OVERSHOOT_PCT, PAPER_TABLE4,  # noqa: E402
-                                 WEIGHTS, TuningResult, design_rows, tune)
+                                 STABILITY_MARGIN, WEIGHTS, TuningResult, design_rows, tune)
 from ..design.kharitonov import PAPER_NAMES  # noqa: E402
 from ..loops_contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
                              radial_error, uncoupled_loop)
@@ -50,6 +53,9 @@ DIVERGENCE_MM = 1000.0
 PAPER_CIRCLE_UM = {"uncoupled": 17.0, "paper_optimal": 1.0}
 #: the paper's experimental circle errors (Fig. 8, um)
 PAPER_CIRCLE_EXPERIMENT_UM = {"uncoupled": 17.0, "trial": 8.0, "paper_optimal": 2.0}
+#: case B as the text describes it ("the X and Y parameters changed in different directions"),
+#: which its printed numbers are not: x +7 %, y -7 %
+CASE_B_AS_TEXT = ({"m": 701.0 * 1.07, "n": 613.4 * 1.07}, {"m": 534.5 * 0.93, "n": 488.3 * 0.93})
 #: sets that demonstrate instability (cheap: a short line run each): a huge coupling
 #: derivative gain, stable as a continuous loop but not sampled at 1 ms, and a negative
 #: coupling gain, unstable either way
@@ -63,11 +69,24 @@ SET_COLOURS = {"uncoupled": "k", "trial": "tab:orange", "paper_optimal": "tab:bl
                "ours": "tab:green"}
 
 
-def loop(name: str, gains: CCCGains, path: str, plant: str = "identified") -> System:
+def loop(name: str, gains: CCCGains, path: str, plant: str | tuple[dict, dict] = "identified") -> System:
     """The contour loop of gain set ``name``: two PIDController FMUs for ``uncoupled``, the
-    CrossCoupledController FMU for every other set; ServoAxis x and y; ContourReference."""
+    CrossCoupledController FMU for every other set; ServoAxis x and y; ContourReference.
+    plant: a key of PLANT_CASES, or the x and y axes' ServoAxis parameters ({"m", "n"} each)."""
     build = uncoupled_loop if name == "uncoupled" else ccc_loop
-    return build(asdict(gains), path=path, plant=plant)
+    if isinstance(plant, str):
+        return build(asdict(gains), path=path, plant=plant)
+    system = build(asdict(gains), path=path)
+    components = dict(system.components)
+    for axis, parameters in zip(("x", "y"), plant):
+        components[axis] = components[axis].with_parameters(**parameters)
+    return System(components, system.connections, system.step)
+
+
+def xy_plant(plant: str | tuple[dict, dict]) -> XYPlant:
+    """The design model's plant of a PLANT_CASES key or an (x, y) pair of axis parameters."""
+    x_axis, y_axis = PLANT_CASES[plant] if isinstance(plant, str) else plant
+    return XYPlant(n_x=x_axis["n"], m_x=x_axis["m"], n_y=y_axis["n"], m_y=y_axis["m"])
 
 
 def step_system(name: str, gains: CCCGains, axis: str, theta_deg: float,
@@ -92,9 +111,21 @@ def step_system(name: str, gains: CCCGains, axis: str, theta_deg: float,
 
 def step_response(name: str, gains: CCCGains, axis: str, theta_deg: float,
                   step: float = STEP_S):
-    """Co-simulated unit step over the model's horizon: (t in s, position of ``axis`` in mm)."""
-    result = simulate(step_system(name, gains, axis, theta_deg, step), stop_time=HORIZON_S)
+    """Co-simulated unit step over the model's overshoot horizon (which holds the settling
+    horizon): (t in s, position of ``axis`` in mm)."""
+    result = simulate(step_system(name, gains, axis, theta_deg, step), stop_time=OVERSHOOT_HORIZON_S)
     return result.time, result[f"{axis}.p"]
+
+
+def sampled_verdict(paper, ours, abs_tol: float = 0.0) -> tuple[str, str]:
+    """(verdict, status) of a co-simulated row beside a continuous-model row: the paper's
+    numbers are properties of its continuous model, so the 1 ms loop's number is shown, not
+    judged; the verdict says what it would be."""
+    if paper is None:
+        return "no paper value", "new"
+    would = paper_verdict(paper, ours, abs_tol=abs_tol)
+    return (f"not comparable: the 1 ms sampled loop (the paper's model is continuous, row "
+            f".model judges); alone it would read '{would}'", "not_comparable")
 
 
 def diverged(error_mm: np.ndarray) -> bool:
@@ -137,9 +168,9 @@ def _line_rows(name, gains, out_dir, curves) -> dict[str, list[Row]]:
             f"{whole:.4g} mm over the whole 20 mm move; cosim / model - 1 = "
             f"{100 * (cosim / linear - 1):+.1f} % (the sampling)")
     ours = number_or_diverges(cosim)
+    judged, status = sampled_verdict(paper, ours)
     return {f"ccc.linear45.max_contour_error.{name}.model": [Row(
-        f"ccc.linear45.max_contour_error.{name}.cosim", "mm", paper, ours,
-        paper_verdict(paper, ours), note)]}
+        f"ccc.linear45.max_contour_error.{name}.cosim", "mm", paper, ours, judged, note, status)]}
 
 
 def _step_rows(name, gains, responses, fine_values) -> dict[str, list[Row]]:
@@ -169,74 +200,137 @@ def _step_rows(name, gains, responses, fine_values) -> dict[str, list[Row]]:
         else:
             value, unit, tol = model.overshoot_pct(p), "%", 0.05
             fine = model.overshoot_pct(p_fine)
-            note = (f"1 ms FMU loop, eq. 17 over {HORIZON_S:g} s"
+            note = (f"1 ms FMU loop, eq. 17 over {OVERSHOOT_HORIZON_S:g} s"
                     + ("; paper prints 0 (rounded); 0.05 % tolerance" if paper is not None else ""))
         fine_values[name, key] = fine
         note += f"; the same FMUs at h = {1e3 * FINE_STEP_S:g} ms: {fine:.4g} {unit}"
         ours = "diverges" if diverged(p - 1.0) else number_or_diverges(value)
+        judged, status = sampled_verdict(paper, ours, tol)
         after[f"ccc.{key}.{name}.model"] = [Row(f"ccc.{key}.{name}.cosim", unit, paper, ours,
-                                                paper_verdict(paper, ours, abs_tol=tol), note)]
+                                                judged, note, status)]
     return after
 
 
-def _circle(name, gains, plant, out_dir=None) -> tuple[Result, float]:
-    """One lap of the 1024-gon; returns the run and the max |radial error| (um) after the
-    start transient."""
-    result = simulate(loop(name, gains, "polygon", plant), stop_time=path_duration("polygon"))
+def _circle(name, gains, plant, out_dir=None, path="polygon") -> tuple[Result, float]:
+    """One lap of the 1024-gon (or the true circle, ``path="circle"``); returns the run and the
+    max |radial error| (um) after the start transient."""
+    result = simulate(loop(name, gains, path, plant), stop_time=path_duration(path))
     if out_dir is not None:
-        result.to_csv(out_dir / f"circle_{name}.csv")
+        result.to_csv(out_dir / f"{'circle' if path == 'polygon' else path}_{name}.csv")
     error = radial_error(result)
     return result, 1e3 * peak(error[result.time > CIRCLE_TRANSIENT_S])
 
 
+def model_circle(gains: CCCGains, plant: XYPlant = PLANT) -> tuple[contour_paths.PathRun, float]:
+    """The continuous loop on the 1024-gon (eq. 8 on each chord): the run and the max |radial
+    error| (um) after the start transient."""
+    run_ = contour_paths.run_path(gains, contour_paths.polygon_segments(), plant)
+    error = np.hypot(run_.xp, run_.yp - 50.0) - 50.0
+    return run_, 1e3 * peak(error[run_.time > CIRCLE_TRANSIENT_S])
+
+
+def _circle_claim(name: str, value: float) -> tuple[object, str]:
+    """The paper's simulated circle error of a set (Fig. 6) and our verdict on ``value``."""
+    if name in ("paper_optimal", "ours"):
+        return PAPER_CIRCLE_UM["paper_optimal"], ("matches (below 1 um)" if value < 1.0
+                                                  else "differs (paper: below 1 um)")
+    paper = PAPER_CIRCLE_UM.get(name)
+    return paper, paper_verdict(paper, value)
+
+
 def _circle_rows(sets, out_dir, circles) -> list[Row]:
     rows = []
-    peaks = {}
+    peaks, model_peaks = {}, {}
     for name, gains in sets.items():
         circles[name, "identified"], peaks[name] = _circle(name, gains, "identified", out_dir)
-        paper = PAPER_CIRCLE_UM.get("paper_optimal" if name == "ours" else name)
+        circles[name, "model"], model_peaks[name] = model_circle(gains)
+        paper, model_verdict = _circle_claim(name, model_peaks[name])
         experiment = PAPER_CIRCLE_EXPERIMENT_UM.get(name)
-        note = (f"1024-gon, R = 50 mm, 3 m/min, t > {CIRCLE_TRANSIENT_S:g} s; the polygon's own "
-                "sag is 0.24 um")
-        if name in ("paper_optimal", "ours"):
-            verdict = "matches (below 1 um)" if peaks[name] < 1.0 else "differs (paper: below 1 um)"
-            note += "; paper value: simulation, below 1 um (Fig. 6)"
-        else:
-            verdict = paper_verdict(paper, peaks[name])
-            if paper is not None:
-                note += "; paper value: simulation (Fig. 6)"
+        source = ("paper value: simulation, below 1 um (Fig. 6)" if name in ("paper_optimal", "ours")
+                  else "paper value: simulation (Fig. 6)" if paper is not None else "")
         if experiment is not None:
-            note += f"; the experiment (Fig. 8) gave {experiment:g} um"
-        rows.append(Row(f"ccc.circle.max_contour_error.{name}", "um", paper,
-                        number_or_diverges(peaks[name]), verdict, note))
+            source += ("; " if source else "") + f"the experiment (Fig. 8) gave {experiment:g} um"
+        where = f"1024-gon, R = 50 mm, 3 m/min, eq. 8 on each chord, t > {CIRCLE_TRANSIENT_S:g} s"
+        judged, status = sampled_verdict(paper, number_or_diverges(peaks[name]))
+        rows += [
+            Row(f"ccc.circle.max_contour_error.{name}.model", "um", paper,
+                number_or_diverges(model_peaks[name]), model_verdict,
+                f"continuous loop (the paper's model), {where}; {source}".rstrip("; ")),
+            Row(f"ccc.circle.max_contour_error.{name}", "um", paper, number_or_diverges(peaks[name]),
+                judged, f"1 ms FMU loop, {where}; the polygon's own sag is 0.24 um; "
+                f"continuous: {model_peaks[name]:.3g} um", status),
+        ]
+    # eq. 9 on the true circle: the law the text gives for circular motion, nonlinear in e
+    for name, gains in sets.items():
+        circles[name, "eq9"], value = _circle(name, gains, "identified", out_dir, path="circle")
+        rows.append(Row(f"ccc.circle_eq9.max_contour_error.{name}", "um", None,
+                        number_or_diverges(value), "no paper value",
+                        f"1 ms FMU loop on the true circle with eq. 9's gains C_x = sin - e_x/2R, "
+                        f"C_y = cos + e_y/2R and eps of eq. 5; the 1024-gon with eq. 8: "
+                        f"{peaks[name]:.3g} um" + ("" if name != "uncoupled"
+                                                   else " (no CCC: the law does not matter)")))
+    # what the paper reports as reductions is experimental (Fig. 8); its simulation (Fig. 6)
+    # gives 17 -> below 1 um for the optimum and nothing for the trial set
     for name in ("trial", "paper_optimal", "ours"):
         reduction = 100 * (1 - peaks[name] / peaks["uncoupled"])
-        printed = {"trial": 100 * (1 - 8 / 17), "paper_optimal": 88.0}.get(name)
-        rows.append(Row(f"ccc.circle.reduction.{name}", "%",
-                        None if printed is None else round(printed, 1), number_or_diverges(reduction),
-                        "no paper value" if printed is None else
-                        ("matches" if abs(reduction - printed) <= 10 else "differs"),
-                        "circle error below the uncoupled set's; paper value from the "
-                        "experiment (Fig. 8: 17 -> 8 and 17 -> 2 um)" if printed is not None
-                        else "circle error below the uncoupled set's"))
-    for case in ("case_A", "case_B"):
-        x_axis, y_axis = PLANT_CASES[case]
+        model_reduction = 100 * (1 - model_peaks[name] / model_peaks["uncoupled"])
+        if name == "trial":
+            rows.append(Row(
+                "ccc.circle.reduction.trial", "%", round(100 * (1 - 8 / 17), 1),
+                number_or_diverges(model_reduction),
+                "not comparable: our simulation against the paper's experiment",
+                f"continuous loop (1 ms FMU loop: {reduction:.3g} %); the paper's number is its "
+                "experiment (Fig. 8: 17 -> 8 um); its simulation has no trial set",
+                "not_comparable"))
+        elif name == "paper_optimal":
+            simulated = round(100 * (1 - 1 / 17), 1)
+            rows.append(Row(
+                "ccc.circle.reduction.paper_optimal", "%", f"> {simulated:g}",
+                number_or_diverges(model_reduction),
+                "matches (above it)" if model_reduction > simulated else
+                f"differs (paper: above {simulated:g} %)",
+                f"continuous loop (1 ms FMU loop: {reduction:.3g} %) against the paper's "
+                f"simulation (Fig. 6: 17 -> below 1 um); its experiment gave 88 % (17 -> 2 um)"))
+        else:
+            rows.append(Row("ccc.circle.reduction.ours", "%", None,
+                            number_or_diverges(model_reduction), "no paper value",
+                            f"continuous loop (1 ms FMU loop: {reduction:.3g} %)"))
+    rows += _robustness_rows(sets, peaks, circles)
+    return rows
+
+
+def _robustness_rows(sets, peaks, circles) -> list[Row]:
+    """Cases A and B of section 6.2 (co-simulated), and case B as the text describes it."""
+    printed = ", ".join(
+        f"{name}_{axis} {100 * (case[name] / identified[name] - 1):+.1f} %"
+        for axis, identified, case in zip("xy", PLANT_CASES["identified"], PLANT_CASES["case_B"])
+        for name in ("m", "n"))
+    rows = [Row("ccc.case_B.parameters", "", "X and Y changed in different directions (+/-7 %)",
+                printed, "paper inconsistent: case B lowers both n by 7 % and keeps both m",
+                "case B as printed (m_x 701.1, n_x 570.5, m_y 534.5, n_y 454.1) against the "
+                "identified axes; case A lowers all four by 7 %; the runs labelled case_B use the "
+                "printed numbers, case_B_as_text x +7 % and y -7 %", "paper_inconsistent")]
+    cases = {"case_A": "case_A", "case_B": "case_B", "case_B_as_text": CASE_B_AS_TEXT}
+    for case, plant in cases.items():
+        x_axis, y_axis = PLANT_CASES[plant] if isinstance(plant, str) else plant
         for name in ("uncoupled", "paper_optimal", "ours"):
-            circles[name, case], peak_um = _circle(name, sets[name], case)
+            circles[name, case], peak_um = _circle(name, sets[name], plant)
             if name == "uncoupled":
-                verdict, claim = "", "for comparison"
+                verdict, claim, status = "", "for comparison", "new"
             elif case == "case_A":
                 same = abs(peak_um - peaks[name]) <= 0.1 * peaks[name]
-                verdict = "as paper" if same else "differs"
-                claim = "paper: same accuracy as with the identified axes (within 10 %)"
+                verdict = "as paper (within 10 %)" if same else "differs (beyond 10 %)"
+                claim, status = "paper: same accuracy as with the identified axes", ""
             else:
-                verdict = "as paper" if peak_um < peaks["uncoupled"] else "differs"
-                claim = "paper: an error appears, still below the uncoupled identified loop"
+                below = peak_um < peaks["uncoupled"]
+                verdict = "as paper" if below else "differs"
+                claim, status = "paper: an error appears, still below the uncoupled identified loop", ""
             rows.append(Row(
-                f"ccc.circle.max_contour_error.{name}.{case}", "um", None, number_or_diverges(peak_um),
-                verdict,
-                f"{claim}; x: m {x_axis['m']:g}, n {x_axis['n']:g}; y: m {y_axis['m']:g}, "
-                f"n {y_axis['n']:g}; identified {peaks[name]:.3g} um"))
+                f"ccc.circle.max_contour_error.{name}.{case}", "um",
+                None if name == "uncoupled" else claim.removeprefix("paper: "),
+                number_or_diverges(peak_um), verdict,
+                f"1 ms FMU loop; x: m {x_axis['m']:.4g}, n {x_axis['n']:.4g}; y: m {y_axis['m']:.4g}, "
+                f"n {y_axis['n']:.4g}; identified {peaks[name]:.3g} um", status))
     return rows
 
 
@@ -246,36 +340,49 @@ def _corner_rows(sets, out_dir, corners) -> list[Row]:
         result = simulate(loop(name, gains, "corner"),
                           stop_time=path_duration("corner") + CORNER_SETTLE_S)
         result.to_csv(out_dir / f"corner_{name}.csv")
-        corners[name] = result
+        corners[name, "cosim"] = result
         x, y = result["x.p"], result["y.p"]
-        distance[name] = 1e3 * peak(corner_distance(x, y))
-        overshoot[name] = (math.inf if diverged(x - CORNER_LEG_MM)
-                           else 1e3 * float(np.max(x) - CORNER_LEG_MM))
-    # Fig. 9 in words: the uncoupled loop rounds the corner with the largest contour error, the
-    # trial CCC overshoots excessively, the optimum neither
-    claims = {
-        ("max_contour_error", "uncoupled"): ("the largest of the sets",
-                                             distance["uncoupled"] == max(distance.values())),
-        ("max_contour_error", "paper_optimal"): ("below uncoupled",
-                                                 distance["paper_optimal"] < distance["uncoupled"]),
-        ("overshoot", "trial"): ("the largest of the sets",
-                                 overshoot["trial"] == max(overshoot.values())),
-        ("overshoot", "paper_optimal"): ("below trial",
-                                         overshoot["paper_optimal"] < overshoot["trial"]),
-    }
+        distance[name, "cosim"] = 1e3 * peak(corner_distance(x, y))
+        overshoot[name, "cosim"] = (math.inf if diverged(x - CORNER_LEG_MM)
+                                    else 1e3 * float(np.max(x) - CORNER_LEG_MM))
+        continuous = contour_paths.run_path(gains, contour_paths.corner_segments(
+            CORNER_LEG_MM, settle_s=CORNER_SETTLE_S))
+        corners[name, "model"] = continuous
+        distance[name, "model"] = 1e3 * peak(corner_distance(continuous.xp, continuous.yp))
+        overshoot[name, "model"] = (math.inf if diverged(continuous.xp - CORNER_LEG_MM)
+                                    else 1e3 * float(np.max(continuous.xp) - CORNER_LEG_MM))
+    rows = []
     notes = {"max_contour_error": "largest distance of the table from the commanded corner path "
                                   "(20 mm legs, 3 m/min)",
              "overshoot": "how far x passes the corner, max x_p - 20 mm"}
-    rows = []
-    for name in sets:
-        for key, values in (("max_contour_error", distance), ("overshoot", overshoot)):
-            claim = claims.get((key, name))
-            if claim is None:
-                verdict = "no paper value"
-            else:
-                verdict = f"as paper ({claim[0]})" if claim[1] else f"differs (paper: {claim[0]})"
-            rows.append(Row(f"ccc.corner.{key}.{name}", "um", None, number_or_diverges(values[name]), verdict,
-                            notes[key] + "; Fig. 9 shows it without numbers"))
+    # Fig. 9 (the paper's experiment) in words: the uncoupled loop rounds the corner with the
+    # largest contour error, the trial CCC overshoots excessively, the optimum neither
+    for view, label in (("model", "continuous loop"), ("cosim", "1 ms FMU loop")):
+        def of(values):
+            return {name: values[name, view] for name in sets}
+        d, o = of(distance), of(overshoot)
+        claims = {
+            ("max_contour_error", "uncoupled"): ("the largest of the sets", d["uncoupled"] == max(d.values())),
+            ("max_contour_error", "paper_optimal"): ("below uncoupled", d["paper_optimal"] < d["uncoupled"]),
+            ("overshoot", "trial"): ("the largest of the sets", o["trial"] == max(o.values())),
+            ("overshoot", "paper_optimal"): ("below trial", o["paper_optimal"] < o["trial"]),
+        }
+        suffix = ".model" if view == "model" else ""
+        for name in sets:
+            for key, values in (("max_contour_error", d), ("overshoot", o)):
+                claim = claims.get((key, name))
+                other = (distance if key == "max_contour_error" else overshoot)[
+                    name, "cosim" if view == "model" else "model"]
+                if claim is None:
+                    verdict, paper = "no paper value", None
+                else:
+                    paper = claim[0]
+                    verdict = "as paper" if claim[1] else "differs"
+                rows.append(Row(
+                    f"ccc.corner.{key}.{name}{suffix}", "um", paper, number_or_diverges(values[name]),
+                    verdict, f"{label}; {notes[key]}; Fig. 9 is the paper's experiment and prints "
+                    f"no numbers, its ranking is compared; "
+                    f"{'1 ms FMU loop' if view == 'model' else 'continuous'}: {other:.3g} um"))
     return rows
 
 
@@ -313,10 +420,17 @@ def _demo_rows(out_dir) -> list[Row]:
 
 # --- figures ------------------------------------------------------------------------------
 
+#: under every circle figure: what the small sawtooth is
+POLYGON_CAPTION = ("The small sawtooth is the 1024-gon: every 6.1 ms (one 0.31 mm chord) the command "
+                   "turns by 0.35 deg, eq. 8's gains and the contour error switch to the new chord "
+                   "and the CCC's derivative kicks; between vertices the command itself lies up to "
+                   "0.24 \u00b5m inside the circle.")
+
+
 def _circle_figure(path: Path, circles: dict, keys: list[tuple[str, str]], title: str) -> None:
     """Radial error (um) around the circle on polar axes, zero on the dashed ring."""
-    fig = plt.figure(figsize=(6.5, 6.5))
-    axis = fig.add_subplot(projection="polar")
+    fig = plt.figure(figsize=(7, 7.6))
+    axis = fig.add_axes([0.1, 0.2, 0.8, 0.68], projection="polar")
     limit = 0.0
     styles = {"identified": "-", "case_A": "--", "case_B": ":"}
     for name, plant in keys:
@@ -327,32 +441,44 @@ def _circle_figure(path: Path, circles: dict, keys: list[tuple[str, str]], title
         limit = max(limit, float(np.max(np.abs(error))))
         label = name if plant == "identified" else f"{name}, {plant}"
         axis.plot(angle[keep], error, styles[plant], color=SET_COLOURS[name], lw=1.0, label=label)
-    limit = 1.15 * limit
+    ring_step = float(MaxNLocator(4).tick_values(0.0, limit)[1])
+    limit = ring_step * math.ceil(1.1 * limit / ring_step)
     axis.set_rlim(-limit, limit)
+    axis.set_rticks(np.arange(-limit + ring_step, limit, ring_step))
+    # the scale is stated in the title instead of tick labels, which would sit on the curves
+    axis.set_yticklabels([])
     ring = np.linspace(0, 2 * np.pi, 361)
-    axis.plot(ring, np.zeros_like(ring), "k--", lw=0.6)
-    axis.set_title(f"{title}\ncontour error in um (0 on the dashed ring; outside > 0)", fontsize=10)
-    axis.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), fontsize=8, ncol=2)
-    fig.tight_layout()
+    axis.plot(ring, np.zeros_like(ring), "k--", lw=0.8)
+    axis.set_thetagrids(range(0, 360, 45), [f"{a}\u00b0" for a in range(0, 360, 45)])
+    fig.suptitle(f"{title}\nradial error at the table's angle about the centre, in \u00b5m:\n"
+                 f"centre {-limit:g}, dashed ring 0, outer ring +{limit:g}, rings every "
+                 f"{ring_step:g}; outside the dashed ring: the table is outside the circle",
+                 fontsize=9.5)
+    axis.legend(loc="upper left", bbox_to_anchor=(-0.12, -0.06), fontsize=8, ncol=3)
+    fig.text(0.05, 0.02, POLYGON_CAPTION, fontsize=7.5, wrap=True, va="bottom")
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def _corner_figure(path: Path, corners: dict) -> None:
-    """The table's path near the corner (Fig. 9) in mm."""
-    fig, axis = plt.subplots(figsize=(6, 6))
+def _corner_figure(path: Path, corners: dict, sets: dict) -> None:
+    """The table's path near the corner (Fig. 9) in mm: 1 ms FMU loops solid, continuous dashed."""
+    fig, axis = plt.subplots(figsize=(6.5, 6.5))
     leg = CORNER_LEG_MM
-    axis.plot([leg - 1.0, leg, leg], [0.0, 0.0, 1.0], "k--", lw=1.0, label="command")
-    for name, result in corners.items():
-        axis.plot(result["x.p"], result["y.p"], color=SET_COLOURS[name], lw=1.0, label=name)
+    axis.plot([leg - 1.0, leg, leg], [0.0, 0.0, 1.0], "k:", lw=1.2, label="command")
+    for name in sets:
+        result, continuous = corners[name, "cosim"], corners[name, "model"]
+        axis.plot(result["x.p"], result["y.p"], color=SET_COLOURS[name], lw=1.0,
+                  label=f"{name}, 1 ms FMU loop")
+        axis.plot(continuous.xp, continuous.yp, "--", color=SET_COLOURS[name], lw=1.0,
+                  label=f"{name}, continuous")
     axis.set_xlim(leg - 0.6, leg + 0.1)
     axis.set_ylim(-0.1, 0.6)
     axis.set_aspect("equal")
     axis.set_xlabel("x [mm]")
     axis.set_ylabel("y [mm]")
-    axis.set_title("Corner motion at 3 m/min (Fig. 9), 1 ms FMU loops")
+    axis.set_title("Corner motion at 3 m/min (Fig. 9)")
     axis.grid(True, alpha=0.3)
-    axis.legend()
+    axis.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -371,8 +497,9 @@ def _step_figure(path: Path, sets: dict, responses: dict) -> None:
             axis.plot(1e3 * ts, ps, ".", color=colour, ms=3, label=f"{name} FMU, 1 ms")
     for axis, title in zip(axes, ("x_p, unit step on x_c, theta = 85 deg",
                                   "y_p, unit step on y_c, theta = 5 deg")):
-        axis.axhline(1.0, color="k", lw=0.5)
-        axis.axhline(0.98, color="k", lw=0.5, ls=":")
+        axis.axhline(1.0, color="k", lw=0.5, label="final value 1 mm")
+        axis.axhline(0.98, color="k", lw=0.5, ls=":", label="98 % (eq. 15) and 102 %")
+        axis.axhline(1.02, color="k", lw=0.5, ls=":")
         axis.set_xlim(0, 80)
         axis.set_xlabel("t [ms]")
         axis.set_title(title, fontsize=10)
@@ -432,7 +559,7 @@ def run(out_dir: Path, *, tuning: TuningResult | None = None) -> tuple[list[Row]
             p, circles, [(name, plant) for name in ("paper_optimal", "ours")
                          for plant in ("identified", "case_A", "case_B")],
             "Robustness cases A and B (Fig. 7)"),
-        "fig9_corner.png": lambda p: _corner_figure(p, corners),
+        "fig9_corner.png": lambda p: _corner_figure(p, corners, sets),
         "step_responses.png": lambda p: _step_figure(p, sets, responses),
         "linear45_contour_error.png": lambda p: _line_figure(p, curves),
     }
@@ -460,6 +587,15 @@ def _text(sets: dict, tuning: TuningResult, rows: list[Row], fine: dict) -> str:
     feedthrough = huge.Kdc / (huge.tau_dc + STEP_S)
     line = "ccc.linear45.max_contour_error"
     circle = "ccc.circle.max_contour_error"
+    settling_gaps = [100 * (value[f"ccc.{key}.uncoupled.model"] / 0.025 - 1)
+                     for key in ("settling_x", "settling_y")]
+    gap_low, gap_high = min(settling_gaps), max(settling_gaps)
+    eq9_changes = [100 * (value[f"ccc.circle_eq9.max_contour_error.{n}"] / value[f"{circle}.{n}"] - 1)
+                   for n in sets]
+    eq9_low, eq9_high = min(eq9_changes), max(eq9_changes)
+    corner_cuts = [100 * (1 - value[f"ccc.corner.max_contour_error.{n}"]
+                          / value[f"ccc.corner.max_contour_error.{n}.model"]) for n in sets]
+    corner_low, corner_high = min(corner_cuts), max(corner_cuts)
     return f"""
 Paper 002 (Bae, Chung): cross-coupled contour control (CCC) of an x-y table whose axes are
 G_m(s) = n/(s + m) (Table 2), tuned by SQP (eq. 18). Gain sets: `uncoupled` (Table 3 initial),
@@ -474,23 +610,46 @@ Gains (Table 3, and ours):
 
 Our SQP (scipy SLSQP from the uncoupled design): objective F = {tuning.objective:.4g} (F = 1 at
 the initial design; the paper's Table 4 gives 0.529), {constraints}, {tuning.n_evaluations} model
-evaluations in {tuning.n_iterations} iterations, {tuning.wall_time_s:.2g} s wall time
-({tuning.message}). Choices the paper does not state: bounds x^L, x^U = {bounds}; weights
+evaluations in {tuning.n_iterations} iterations ({tuning.message}; its wall time is under Run
+information). Choices the paper does not state: bounds x^L, x^U = {bounds}; weights
 w = {WEIGHTS}; g5, g6 as overshoot <= {MAX_OVERSHOOT_PCT} % rather than the printed "< 0 %",
 because every stable design with integral action overshoots (type 2 loop), if only by ~1e-3 %;
 g1-g4 the largest real parts of the four Kharitonov polynomials over +/- 7 % and theta in
-[0, 90] deg. Rows `ccc.sqp.*` are this table.
+[0, 90] deg plus a margin of {STABILITY_MARGIN:g} 1/s (a root exactly at 0 is not Hurwitz; without
+the margin SLSQP stops on one, with K_ix = 0). Rows `ccc.sqp.*` are this table.
 
-How the co-simulated numbers are read: the 45 deg line's contour error (eq. 1) over the model's
+Which number is judged: the paper's analysis and its simulations (eq. 11, Table 4, Fig. 6) are of
+the continuous loop, so its numbers are judged on our continuous model (rows ending `.model`,
+and the circle and corner rows ending `.model`: the loop of Fig. 3 integrated exactly between
+the vertices of the path). The 1 ms FMU loop is another system (sampled controllers, held axis
+inputs); its rows stand beside the model's with status `not_comparable` and say what their
+verdict would be. This matters for the settling times: at 1 ms they are
+{v("ccc.settling_x.uncoupled.cosim")} / {v("ccc.settling_y.uncoupled.cosim")} s (uncoupled), close
+to the printed 0.025, but at h = 0.1 ms ({fine["uncoupled", "settling_x"]:.3g} /
+{fine["uncoupled", "settling_y"]:.3g} s) and on the continuous model
+({v("ccc.settling_x.uncoupled.model")} / {v("ccc.settling_y.uncoupled.model")} s) they are
+{gap_low:.0f}-{gap_high:.0f} % away: the agreement at 1 ms is the sampling's.
+
+How the numbers are read: the 45 deg line's contour error (eq. 1) over the model's
 {HORIZON_S:g} s window (inside the 20 mm move); step responses of 1 mm on one command with the
-reference FMU removed, over {HORIZON_S:g} s, settling by eq. 15 and overshoot by eq. 17, each
-also at h = {1e3 * FINE_STEP_S:g} ms (in the notes); the circle as the paper's 1024-gon (vertices
-on the circle, so the command itself lies up to 0.24 um inside it), error as the distance from
-the centre minus R (eq. 2, not eq. 1, which jumps at the vertices), one lap, after
-t = {CIRCLE_TRANSIENT_S:g} s; the corner as the largest distance from the commanded path and the
-overshoot max x_p - 20 mm. The command is a velocity step at t = 0 (the paper gives no
-acceleration profile). Case B is entered as printed (m_x 701.1, n_x 570.5, m_y 534.5,
-n_y 454.1): both n lowered by 7 %, not the two axes in opposite directions as the text says.
+reference FMU removed, settling by eq. 15 over {HORIZON_S:g} s and overshoot by eq. 17 over
+{OVERSHOOT_HORIZON_S:g} s, each also at h = {1e3 * FINE_STEP_S:g} ms (in the notes). The overshoot
+horizon holds the slow peak of the integral action: it comes at 0.26-0.33 s for the paper's
+sets and ours, after a 0.2 s horizon; 0.5 s is 1.5 times the latest, and the maximum over 0.5 s
+equals the maximum over 20 s for every set (a test checks it). The SQP's g5, g6 use the same
+0.5 s. The circle is the paper's 1024-gon (vertices on the circle, so the command itself lies up
+to 0.24 um inside it); on it the CCC runs eq. 8 with each chord's direction (assumption 1 of
+section 3.2), in the FMU loop and in the model alike; eq. 9 (C_x = sin theta - e_x/2R, C_y =
+cos theta + e_y/2R) runs on the true circle, co-simulated (rows `ccc.circle_eq9.*`: between
+{eq9_low:+.0f} % and {eq9_high:+.0f} % of the polygon's 1 ms errors). The error is the distance from the centre minus R
+(eq. 2, not eq. 1, which jumps at the vertices), one lap, after t = {CIRCLE_TRANSIENT_S:g} s; the
+corner is the largest distance from the commanded path and the overshoot max x_p - 20 mm. The
+command is a velocity step at t = 0 (the paper gives no acceleration profile).
+
+Case B: the text says the X and Y parameters were changed "in different directions", but the
+printed case B (m_x 701.1, n_x 570.5, m_y 534.5, n_y 454.1) lowers both n by 7 % and keeps both m
+(`ccc.case_B.parameters`). Rows `case_B` run the printed numbers; rows `case_B_as_text` run x +7 %
+and y -7 %, what the sentence describes.
 
 What the numbers say:
 - Table 4 is not reproduced from the printed gains and plant: the 45 deg contour error is
@@ -505,20 +664,29 @@ What the numbers say:
   {v("ccc.overshoot_y5.paper_optimal.model")} % on the model; `ours`
   {v("ccc.overshoot_y5.ours.cosim")} %, {fine["ours", "overshoot_y5"]:.3g} % and
   {v("ccc.overshoot_y5.ours.model")} %. The overshoot constraints g5, g6 of eq. 18 hold for the
-  continuous model the SQP sees, not necessarily for the 1 ms loop.
-- Circle (paper: 17 um uncoupled, below 1 um optimal, simulated): {v(circle + ".uncoupled")} um
-  uncoupled, {v(circle + ".trial")} um trial, {v(circle + ".paper_optimal")} um paper optimum,
-  {v(circle + ".ours")} um ours; with the axes of case A / case B: paper optimum
-  {v(circle + ".paper_optimal.case_A")} / {v(circle + ".paper_optimal.case_B")} um, ours
+  continuous model the SQP sees, not for the 1 ms loop.
+- Circle (paper: 17 um uncoupled, below 1 um optimal, simulated), continuous model / 1 ms loop:
+  uncoupled {v(circle + ".uncoupled.model")} / {v(circle + ".uncoupled")} um, trial
+  {v(circle + ".trial.model")} / {v(circle + ".trial")} um, paper optimum
+  {v(circle + ".paper_optimal.model")} / {v(circle + ".paper_optimal")} um, ours
+  {v(circle + ".ours.model")} / {v(circle + ".ours")} um. The paper's reductions (88 %, 75 %) are
+  its experiment (Fig. 8); its simulation gives above 94 % for the optimum, ours
+  {v("ccc.circle.reduction.paper_optimal")} %. With the axes of case A / case B (1 ms loop): paper
+  optimum {v(circle + ".paper_optimal.case_A")} / {v(circle + ".paper_optimal.case_B")} um, ours
   {v(circle + ".ours.case_A")} / {v(circle + ".ours.case_B")} um, uncoupled
   {v(circle + ".uncoupled.case_A")} / {v(circle + ".uncoupled.case_B")} um.
-- Corner (Fig. 9 prints no numbers; the verdicts test its description): largest distance from
-  the path {v("ccc.corner.max_contour_error.uncoupled")} um uncoupled,
-  {v("ccc.corner.max_contour_error.trial")} um trial,
-  {v("ccc.corner.max_contour_error.paper_optimal")} um paper optimum,
-  {v("ccc.corner.max_contour_error.ours")} um ours; x passes the corner by
-  {v("ccc.corner.overshoot.uncoupled", 2)}, {v("ccc.corner.overshoot.trial", 2)},
-  {v("ccc.corner.overshoot.paper_optimal", 2)} and {v("ccc.corner.overshoot.ours", 2)} um.
+- Corner (Fig. 9 is an experiment and prints no numbers; the verdicts test its ranking), largest
+  distance from the path, continuous / 1 ms: uncoupled
+  {v("ccc.corner.max_contour_error.uncoupled.model")} / {v("ccc.corner.max_contour_error.uncoupled")} um,
+  trial {v("ccc.corner.max_contour_error.trial.model")} / {v("ccc.corner.max_contour_error.trial")} um,
+  paper optimum {v("ccc.corner.max_contour_error.paper_optimal.model")} /
+  {v("ccc.corner.max_contour_error.paper_optimal")} um, ours
+  {v("ccc.corner.max_contour_error.ours.model")} / {v("ccc.corner.max_contour_error.ours")} um: the
+  1 ms loop's corner error is {corner_low:.0f}-{corner_high:.0f} % below the continuous loop's. x passes the corner by
+  {v("ccc.corner.overshoot.uncoupled.model", 2)}, {v("ccc.corner.overshoot.trial.model", 2)},
+  {v("ccc.corner.overshoot.paper_optimal.model", 2)} and {v("ccc.corner.overshoot.ours.model", 2)} um
+  on the model; at 1 ms the trial set's {v("ccc.corner.overshoot.trial", 3)} um and ours'
+  {v("ccc.corner.overshoot.ours", 2)} um are the sampling's.
 
 Unstable gains are a result, not an error: `huge_kdc` (Kdc = {huge.Kdc:g}) is stable as a
 continuous loop and for Kharitonov, but its sampled loop diverges (the derivative's feedthrough
