@@ -18,8 +18,9 @@ def tracking_figure(path: Path, time: np.ndarray, reference: np.ndarray, output:
     top.plot(time[keep], reference[keep], "k--", lw=1.0, label="reference r")
     top.plot(time[keep], output[keep], "b", lw=1.0, label="output y")
     top.set_ylabel(f"position [{unit}]")
-    top.legend(loc="upper right")
-    top.set_title(title)
+    # the legend sits above the axes: inside, it covered the last period's peak
+    top.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False)
+    fig.suptitle(title)
     bottom.plot(time[keep], (reference - output)[keep], "r", lw=0.8)
     bottom.set_ylabel(f"error r - y [{unit}]")
     bottom.set_xlabel("time [s]")
@@ -30,15 +31,18 @@ def tracking_figure(path: Path, time: np.ndarray, reference: np.ndarray, output:
     plt.close(fig)
 
 
-def per_period_figure(path: Path, series: dict[str, np.ndarray], unit: str = "m") -> None:
-    """RMS tracking error per period for several runs, on a log scale."""
-    fig, axis = plt.subplots(figsize=(7, 4))
+def per_period_figure(path: Path, series: dict[str, np.ndarray], title: str, unit: str = "m") -> None:
+    """RMS tracking error per period for several runs (legend: the keys of ``series``), on a
+    log scale."""
+    fig, axis = plt.subplots(figsize=(8, 4.5))
     for label, rms in series.items():
         axis.semilogy(np.arange(1, len(rms) + 1), rms, "o-", label=label)
-    axis.set_xlabel("period")
-    axis.set_ylabel(f"RMS error [{unit}]")
+    axis.set_xlabel("period (2 s each)")
+    axis.set_ylabel(f"RMS error r - x1 [{unit}]")
+    axis.set_xticks(np.arange(1, max(len(rms) for rms in series.values()) + 1))
+    axis.set_title(title)
     axis.grid(True, which="both", alpha=0.3)
-    axis.legend()
+    axis.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

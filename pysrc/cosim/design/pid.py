@@ -683,8 +683,18 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
         axes.plot(point.real, point.imag, "ks", ms=5)
         axes.annotate(label, (point.real, point.imag), textcoords="offset points", xytext=(5, 5))
     axes.axvline(0.0, color="k", lw=0.5)
-    axes.set_xlabel("real axis (1/s)")
-    axes.set_ylabel("imaginary axis (1/s)")
+    axes.set_xlabel("real part of s [rad/s]")
+    axes.set_ylabel("imaginary part of s [rad/s]")
+    # what the markers are, once for all curves
+    for marker, fill, size, text in (("x", "k", 9, "open-loop poles"),
+                                     ("o", "none", 8, "open-loop zeros"),
+                                     ("o", "k", 5, "closed-loop poles at the gains in the label")):
+        axes.plot([], [], marker, color="k", mfc=fill, ms=size, ls="none", label=text)
+    if circles:
+        axes.plot([], [], "k--", lw=0.8, label="|s| = " + ", ".join(f"{r:.3g}" for r in circles)
+                  + " rad/s (eq. 19 band)")
+    if points:
+        axes.plot([], [], "ks", ms=5, ls="none", label="P_C: a closed-loop pole crossing an eq. 19 circle")
     if xlim is not None:
         axes.set_xlim(xlim)
     axes.set_ylim(ylim if ylim is not None else (0.0, None))

@@ -29,6 +29,13 @@ DRIVER_LIMIT_V = 5.0    # the motor driver's input range, +/-5 V
 SIMULATED_SETS = ("table1", "coupling_spring_784_m2_2p34")
 
 
+#: legend of the per-period figure, for the Table 1 runs
+SERIES_LABELS = {"rc": "repetitive control", "rc.robust": "repetitive, masses and springs -20 %",
+                 "rc.pd_only": "C1 (PD) alone, no repetitive path",
+                 "rc.limited": "repetitive, input clipped to +/-5 V",
+                 "lq": "LQ, K from Table 1", "lq.printed_gains": "LQ, printed K and Nbar"}
+
+
 @dataclass
 class Run:
     """One co-simulated tracking run and its per-period metrics."""
@@ -125,7 +132,8 @@ def run(out_dir: Path, controller: str | None = None) -> tuple[list[Row], str, l
             rows += paper000.regeneration_grid_rows(
                 robust, two_mass.discrete_plant(scaled(params, 0.8), STEP_S))
             rows += _tracking(out_dir, name, params, series, written)
-    figures.per_period_figure(out_dir / "error_per_period.png", series)
+    figures.per_period_figure(out_dir / "error_per_period.png", series,
+                              "RMS tracking error per period, Table 1 plant")
     written.append("error_per_period.png")
     return rows, _TEXT, written
 
@@ -184,7 +192,7 @@ def _tracking(out_dir, set_name, params, series, written) -> list[Row]:
         figures.tracking_figure(out_dir / file_name, r.time, r.reference, r.output, title)
         written.append(file_name)
     if set_name is None:
-        series.update({prefix: run_.rms for prefix, run_ in runs.items()})
+        series.update({SERIES_LABELS[prefix]: run_.rms for prefix, run_ in runs.items()})
     return rows
 
 
