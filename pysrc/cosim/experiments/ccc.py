@@ -451,8 +451,8 @@ def _circle_figure(path: Path, circles: dict, keys: list[tuple[str, str]], title
     axis.plot(ring, np.zeros_like(ring), "k--", lw=0.8)
     axis.set_thetagrids(range(0, 360, 45), [f"{a}\u00b0" for a in range(0, 360, 45)])
     fig.suptitle(f"{title}\nradial error at the table's angle about the centre, in \u00b5m:\n"
-                 f"centre {-limit:g}, dashed ring 0, outer ring +{limit:g}, rings every "
-                 f"{ring_step:g}; outside the dashed ring: the table is outside the circle",
+                 f"centre {-limit:g}, dashed ring 0 (beyond it: outside the circle), "
+                 f"outer ring +{limit:g}, rings every {ring_step:g}",
                  fontsize=9.5)
     axis.legend(loc="upper left", bbox_to_anchor=(-0.12, -0.06), fontsize=8, ncol=3)
     fig.text(0.05, 0.02, POLYGON_CAPTION, fontsize=7.5, wrap=True, va="bottom")
@@ -506,6 +506,8 @@ def _step_figure(path: Path, sets: dict, responses: dict) -> None:
         axis.grid(True, alpha=0.3)
     axes[0].set_ylabel("position [mm]")
     axes[1].legend(fontsize=7, ncol=2)
+    fig.suptitle("Unit steps: lines the continuous model (eq. 11), dots the 1 ms FMU loop",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
