@@ -204,8 +204,11 @@ def test_corner_and_circle_on_the_continuous_model_beside_the_1_ms_loop(report):
         cut = 1 - (ours(rows, f"ccc.corner.max_contour_error.{name}")
                    / ours(rows, f"ccc.corner.max_contour_error.{name}.model"))
         assert 0.15 < cut < 0.4, (name, cut)
-        # eq. 9 on the true circle runs too, its rows next to the polygon's
-        assert isinstance(ours(rows, f"ccc.circle_eq9.max_contour_error.{name}"), float)
+        # eq. 9 runs too, on the true circle and on the 1024-gon; within 20 % of eq. 8's
+        if name != "uncoupled":
+            for where in ("circle", "polygon"):
+                assert ours(rows, f"ccc.{where}_eq9.max_contour_error.{name}") == pytest.approx(
+                    ours(rows, f"ccc.circle.max_contour_error.{name}"), rel=0.2)
     assert order.index("ccc.circle.max_contour_error.uncoupled") == \
         order.index("ccc.circle.max_contour_error.uncoupled.model") + 1
 

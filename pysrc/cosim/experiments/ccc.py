@@ -221,6 +221,15 @@ def _circle(name, gains, plant, out_dir=None, path="polygon") -> tuple[Result, f
     return result, 1e3 * peak(error[result.time > CIRCLE_TRANSIENT_S])
 
 
+def _polygon_with_eq9(name: str, gains: CCCGains) -> Result:
+    """The 1024-gon with the CCC's path type held at 1 (circle), so it runs eq. 9 on the chords."""
+    system = loop(name, gains, "polygon")
+    connections = [c for c in system.connections if c != ("ref.path_type", "ctrl.path_type")]
+    components = {**system.components,
+                  "ctrl": system.components["ctrl"].with_parameters(path_type=1.0)}
+    return simulate(System(components, connections, system.step), stop_time=path_duration("polygon"))
+
+
 def model_circle(gains: CCCGains, plant: XYPlant = PLANT) -> tuple[contour_paths.PathRun, float]:
     """The continuous loop on the 1024-gon (eq. 8 on each chord): the run and the max |radial
     error| (um) after the start transient."""
@@ -260,15 +269,24 @@ def _circle_rows(sets, out_dir, circles) -> list[Row]:
                 judged, f"1 ms FMU loop, {where}; the polygon's own sag is 0.24 um; "
                 f"continuous: {model_peaks[name]:.3g} um", status),
         ]
-    # eq. 9 on the true circle: the law the text gives for circular motion, nonlinear in e
+    # eq. 9, the law the text gives for circular motion (nonlinear in e): on the true circle,
+    # and on the 1024-gon in place of eq. 8 (the CCC told the path is a circle)
     for name, gains in sets.items():
+        if name == "uncoupled":
+            continue  # no CCC: the law does not matter
         circles[name, "eq9"], value = _circle(name, gains, "identified", out_dir, path="circle")
-        rows.append(Row(f"ccc.circle_eq9.max_contour_error.{name}", "um", None,
-                        number_or_diverges(value), "no paper value",
-                        f"1 ms FMU loop on the true circle with eq. 9's gains C_x = sin - e_x/2R, "
-                        f"C_y = cos + e_y/2R and eps of eq. 5; the 1024-gon with eq. 8: "
-                        f"{peaks[name]:.3g} um" + ("" if name != "uncoupled"
-                                                   else " (no CCC: the law does not matter)")))
+        on_polygon = 1e3 * peak(radial_error(_polygon_with_eq9(name, gains))[
+            circles[name, "identified"].time > CIRCLE_TRANSIENT_S])
+        law = "eq. 9's gains C_x = sin - e_x/2R, C_y = cos + e_y/2R and eps of eq. 5"
+        rows += [
+            Row(f"ccc.circle_eq9.max_contour_error.{name}", "um", None, number_or_diverges(value),
+                "no paper value", f"1 ms FMU loop on the true circle with {law}; the 1024-gon "
+                f"with eq. 8: {peaks[name]:.3g} um"),
+            Row(f"ccc.polygon_eq9.max_contour_error.{name}", "um", None,
+                number_or_diverges(on_polygon), "no paper value",
+                f"1 ms FMU loop on the 1024-gon with {law} (theta of each chord); with eq. 8: "
+                f"{peaks[name]:.3g} um"),
+        ]
     # what the paper reports as reductions is experimental (Fig. 8); its simulation (Fig. 6)
     # gives 17 -> below 1 um for the optimum and nothing for the trial set
     for name in ("trial", "paper_optimal", "ours"):
@@ -592,8 +610,9 @@ def _text(sets: dict, tuning: TuningResult, rows: list[Row], fine: dict) -> str:
     settling_gaps = [100 * (value[f"ccc.{key}.uncoupled.model"] / 0.025 - 1)
                      for key in ("settling_x", "settling_y")]
     gap_low, gap_high = min(settling_gaps), max(settling_gaps)
-    eq9_changes = [100 * (value[f"ccc.circle_eq9.max_contour_error.{n}"] / value[f"{circle}.{n}"] - 1)
-                   for n in sets]
+    coupled = [n for n in sets if n != "uncoupled"]
+    eq9_changes = [100 * (value[f"ccc.{where}_eq9.max_contour_error.{n}"] / value[f"{circle}.{n}"] - 1)
+                   for n in coupled for where in ("circle", "polygon")]
     eq9_low, eq9_high = min(eq9_changes), max(eq9_changes)
     corner_cuts = [100 * (1 - value[f"ccc.corner.max_contour_error.{n}"]
                           / value[f"ccc.corner.max_contour_error.{n}.model"]) for n in sets]
@@ -642,8 +661,9 @@ equals the maximum over 20 s for every set (a test checks it). The SQP's g5, g6 
 0.5 s. The circle is the paper's 1024-gon (vertices on the circle, so the command itself lies up
 to 0.24 um inside it); on it the CCC runs eq. 8 with each chord's direction (assumption 1 of
 section 3.2), in the FMU loop and in the model alike; eq. 9 (C_x = sin theta - e_x/2R, C_y =
-cos theta + e_y/2R) runs on the true circle, co-simulated (rows `ccc.circle_eq9.*`: between
-{eq9_low:+.0f} % and {eq9_high:+.0f} % of the polygon's 1 ms errors). The error is the distance from the centre minus R
+cos theta + e_y/2R) runs on the true circle and, in place of eq. 8, on the 1024-gon,
+co-simulated (rows `ccc.circle_eq9.*`, `ccc.polygon_eq9.*`: between {eq9_low:+.0f} % and
+{eq9_high:+.0f} % of the 1024-gon's errors with eq. 8). The error is the distance from the centre minus R
 (eq. 2, not eq. 1, which jumps at the vertices), one lap, after t = {CIRCLE_TRANSIENT_S:g} s; the
 corner is the largest distance from the commanded path and the overshoot max x_p - 20 mm. The
 command is a velocity step at t = 0 (the paper gives no acceleration profile).
