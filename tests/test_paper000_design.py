@@ -209,3 +209,18 @@ def test_design_rows_ids_and_verdicts():
     assert "rc.plant.charpoly.a4" not in rows
     with pytest.raises(ValueError, match="set_name"):
         design_rows(TABLE1, "bad name")
+
+
+def test_prefilter_note_and_printed_design_dc_gain_on_table1():
+    rows = {r.metric: r for r in design_rows(TABLE1)}
+    # independent: DC gain of u = Nbar r - K x on the plant, -C (A - B K)^-1 B Nbar
+    plant = continuous_plant(TABLE1)
+    def dc(K, nbar):
+        closed = plant.A - plant.B @ np.atleast_2d(K)
+        return float(-(plant.C @ np.linalg.solve(closed, plant.B))[0, 0] * nbar)
+    K_ours = ct.lqr(plant, lq.PAPER_Q, lq.PAPER_R)[0]
+    assert rows["lq.printed_design.dc_gain"].ours == pytest.approx(dc(lq.PRINTED_K, 721.03), rel=1e-9)
+    assert dc(lq.PRINTED_K, 721.03) == pytest.approx(1.544, abs=1e-3)
+    # the 2.236 of the Nbar note is the printed Nbar with OUR K, and the note says so
+    with_our_k = dc(K_ours, 721.03)
+    assert f"with this row's K it gives DC gain {with_our_k:.4g}" in rows["lq.nbar"].note

@@ -37,11 +37,11 @@ def _gain_verdict(paper: float, ours: float) -> str:
 def _nbar_note(nbar: float, input_gain: float) -> str:
     scaled = nbar * input_gain
     if round(scaled, 2) == lq.PRINTED_NBAR:
-        # Nbar_printed / Nbar_ours = M/m1: the DC gain the printed Nbar gives with OUR K; the
-        # printed K with the printed Nbar is another loop (row printed_design.dc_gain)
+        # ours gives DC gain 1, so the printed Nbar with OUR K gives Nbar_printed / Nbar_ours;
+        # the printed K with the printed Nbar is another loop (row printed_design.dc_gain)
         return (f"printed value = ours x M/m1 = {scaled:.2f}: a unit-DC-gain prefilter "
                 f"computed for B2 = 1 instead of M/m1; with this row's K it gives DC gain "
-                f"{input_gain:.4g} (with the printed K: row printed_design.dc_gain)")
+                f"{lq.PRINTED_NBAR / nbar:.4g} (with the printed K: row printed_design.dc_gain)")
     return f"ours x M/m1 = {scaled:.2f}"
 
 
