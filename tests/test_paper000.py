@@ -170,5 +170,6 @@ def test_the_paper_against_itself(report):
     torque = 6.5 * 9.80665 / 100  # kgf cm -> N m
     assert ours(rows, "rc.motor.torque_constant") == pytest.approx(torque / 5)
     assert ours(rows, "rc.motor.pinion_radius_for_M") == pytest.approx(1e3 * torque / (5.59 * 5))
-    for metric in ("rc.reference.fig6_caption", "rc.reference.eq27_as_printed", "rc.motor.torque_constant"):
+    for metric in ("rc.reference.fig6_caption", "rc.reference.eq27_as_printed", "rc.motor.torque_constant",
+                   "rc.plant.eq21_B"):
         assert rows[metric]["status"] == "paper_inconsistent"

@@ -222,6 +222,10 @@ def paper_text_rows() -> list[Row]:
             "with k the sample index, w k = pi k, so sin terms vanish and cos 2wk = 1 at every "
             "sample; the figures show a 2 s periodic signal, so every experiment reads w k as "
             "w t with t = k T (w = pi rad/s)", status="paper_inconsistent"),
+        Row("rc.plant.eq21_B", "", "[0, M, M/m1, 0, 0]", "[0, M/m1, 0, 0]",
+            "paper inconsistent: eq. 21's B has five rows for four states",
+            "eq. 17 (m1 x1'' = ... + F) with F = M v fixes B = [0, M/m1, 0, 0]^T for the states "
+            "of eq. 20; every model here uses that", status="paper_inconsistent"),
         Row("rc.motor.torque_constant", "N m/V", 5.59, torque_constant,
             "paper inconsistent: 5.59 is not the torque per volt",
             f"the text calls 5.59 the constant between driver voltage and torque, whose maximum "

@@ -135,7 +135,7 @@ def run(out_dir: Path, controller: str | None = None) -> tuple[list[Row], str, l
     figures.per_period_figure(out_dir / "error_per_period.png", series,
                               "RMS tracking error per period, Table 1 plant")
     written.append("error_per_period.png")
-    return rows, _TEXT, written
+    return rows, _text(rows), written
 
 
 def _tracking(out_dir, set_name, params, series, written) -> list[Row]:
@@ -220,7 +220,16 @@ def _swapped(out_dir: Path, controller: str) -> tuple[list[Row], str, list[str]]
     return rows, text, [figure]
 
 
-_TEXT = """
+def _text(rows: list[Row]) -> str:
+    """The report's prose, its numbers read from the rows."""
+    value = {row.metric: row.ours for row in rows}
+    paper = {row.metric: row.paper for row in rows}
+
+    def v(metric: str, digits: int = 3) -> str:
+        return f"{value[metric]:.{digits}g}"
+
+    matching = "coupling_spring_784_m2_2p34"
+    return f"""
 Paper 000 (Shin, An, Byun): the repetitive controller of Fig. 2 on the two-mass-spring plant of
 Table 1, co-simulated as FMUs at T = 1 ms for 10 periods of eq. 27 (L = 2 s), against LQ control.
 The paper prints no error numbers for Figs. 4-6 (its `paper` column is empty there); it claims
@@ -236,22 +245,28 @@ it is co-simulated too, its rows carry its name. `coupling_spring_784` reproduce
 
 Read with the numbers: the paper ignores the driver's +/-5 V; its 1 m reference needs many times
 that just to hold against the springs (`holding_voltage`), and after learning the loop still
-asks for about 80 V (`peak_voltage.period10`; the 30 kV of `peak_voltage` is C1's first sample,
-75637.5 V/m times r(0) = 0.4 m), so with the limit on the loop cannot track at all
+asks for {v("rc.peak_voltage.period10", 2)} V (`peak_voltage.period10`; the {v("rc.peak_voltage")} V of `peak_voltage`
+is C1's first sample, 75637.5 V/m times r(0) = 0.4 m), so with the limit on the loop cannot track at all
 (`rc.limited.*`). Scaling masses and springs by 0.8 leaves A unchanged and raises only the input
 gain M/m1 by 25 %, which is why the robust run differs little; its regeneration spectrum peaks
-sharply at the C1 loop's resonance (20.42 rad/s), so its maximum is given on a stated grid and
+sharply at the C1 loop's resonance, so its maximum ({v("rc.robust.regeneration_spectrum.max", 6)}) is given on a stated grid and
 again on a 10x finer one (`rc.robust.regeneration_spectrum.*`). The printed prefilter 721.03 is
-our unit-DC-gain Nbar times M/m1; with our K it gives a DC gain of 2.24, with the printed K on
-Table 1 of 1.54 (`lq.printed_design.dc_gain`: x1 overshoots the reference by about 54 %).
+our unit-DC-gain Nbar times M/m1; with our K it gives a DC gain of
+{lq.PRINTED_NBAR / value["lq.nbar"]:.3g}, with the printed K on Table 1 of {v("lq.printed_design.dc_gain")}
+(`lq.printed_design.dc_gain`: x1 overshoots the reference by
+{v("lq.printed_gains.output_peak_over_reference", 2)} %).
 
 The paper against itself (rows `rc.reference.*`, `rc.motor.*`, `rc.plant.frequency_sum`):
 eq. 27 written, as printed, with the sample index k and w = 2 pi / L = pi is constant
 (sin(pi k) = 0, cos(2 pi k) = 1): every experiment reads w k as w t, t = k T, the 2 s periodic
-signal the figures show. Fig. 6's caption, "r(k) = sin(wk) + 0.4{sin(2wk)} + cos(2wk)", closes the
-bracket early and is 0.6 m away from eq. 27; all runs use eq. 27. The motor paragraph says the
+signal the figures show. Fig. 6's caption, "r(k) = sin(wk) + 0.4{{sin(2wk)}} + cos(2wk)", closes the
+bracket early and is {v("rc.reference.fig6_caption")} m away from eq. 27; all runs use eq. 27. The motor paragraph says the
 driver's +/-5 V gives at most 6.5 "Kg/cm" (kgf cm) of torque and that the voltage-to-torque
-constant is 5.59; 6.5 kgf cm / 5 V is 0.127 N m/V, and M = 5.59 N/V of Table 1 fits that torque
-only through a pinion of 22.8 mm radius, which the paper does not give. The printed Phi_p implies
-w1^2 + w2^2 = 800 rad^2/s^2 (+/- 50 from its rounding); Table 1 gives 575, the matching reading 811.
+constant is 5.59; 6.5 kgf cm / 5 V is {v("rc.motor.torque_constant")} N m/V, and M = 5.59 N/V of
+Table 1 fits that torque only through a pinion of {v("rc.motor.pinion_radius_for_M")} mm radius,
+which the paper does not give. Eq. 21 prints B with five
+rows, [0, M, M/m1, 0, 0]; eq. 17 with F = M v makes it [0, M/m1, 0, 0] (`rc.plant.eq21_B`). The
+printed Phi_p implies w1^2 + w2^2 = {paper["rc.plant.frequency_sum"]:.4g} rad^2/s^2 (+/- 50 from its
+rounding); Table 1 gives {v("rc.plant.frequency_sum")}, the matching reading
+{v(f"rc.{matching}.plant.frequency_sum")}.
 """
