@@ -422,8 +422,11 @@ Design: rows `pid.sec31.*` and `pid.benchmark.*` (section 3.1 and Fig. 11). The 
 design, K_D = {design.kd:.4f} N s/m (Kp = {design.kp:.4f}, Ki = {design.ki:.4f}), the exact gain at which
 |P_CL| reaches 0.9 |Z_P|; the printed 4.70 lies past that boundary (`pid.benchmark.closeness_gain`).
 At the paper's gain the same zero gives its printed G_c = (4.70 s^2 + 3.76 s + 1.50)/s
-(`pid.benchmark.at_paper_gain.kd`, `.kp`, `.ki`: K_i = 1.504) and its pole numbers, omega gap 0.70 %
-included; at ours the gap is 0.76 %, which rounds to 0.8, not to the printed 0.7.
+(`pid.benchmark.at_paper_gain.kd`, `.kp`, `.ki`: {value["pid.benchmark.at_paper_gain.kd"]:.4g},
+{value["pid.benchmark.at_paper_gain.kp"]:.4g}, {value["pid.benchmark.at_paper_gain.ki"]:.4g}) and its
+pole numbers, omega gap {value["pid.benchmark.at_paper_gain.omega_gap"]:.3g} % included; at ours the
+gap is {value["pid.benchmark.omega_gap"]:.3g} %, which rounds to
+{round(value["pid.benchmark.omega_gap"], 1):g}, where the paper prints 0.7.
 
 Shaped input: eq. 10 with alpha_i = 2 x_i (tan x_i = x_i), which makes the force and the velocity
 exactly zero at both ends of the move for any coefficients; 10 terms and rho = 100, neither given
