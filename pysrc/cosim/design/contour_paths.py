@@ -79,19 +79,16 @@ class Segment:
     speed: float
 
 
-def polygon_segments(radius: float = 50.0, sides: int = 1024, feedrate_m_per_min: float = 3.0,
-                     settle_s: float = 0.0) -> list[Segment]:
+def polygon_segments(radius: float = 50.0, sides: int = 1024,
+                     feedrate_m_per_min: float = 3.0) -> list[Segment]:
     """The circle of eq. 3 as a regular polygon (the ContourReference's path 1): counter-clockwise
-    from (0, 0) around the centre (0, R), vertices on the circle; then ``settle_s`` at rest."""
+    from (0, 0) around the centre (0, R), vertices on the circle, one lap."""
     speed = feedrate_m_per_min * 1000.0 / 60.0
     angles = 2 * np.pi * np.arange(sides + 1) / sides
     vertices = np.column_stack([radius * np.sin(angles), radius - radius * np.cos(angles)])
     steps = np.diff(vertices, axis=0)
-    segments = [Segment((float(x), float(y)), float(math.atan2(dy, dx)), float(math.hypot(dx, dy)) / speed, speed)
-                for (x, y), (dx, dy) in zip(vertices[:-1], steps)]
-    if settle_s > 0:
-        segments.append(Segment(tuple(map(float, vertices[-1])), segments[-1].theta, settle_s, 0.0))
-    return segments
+    return [Segment((float(x), float(y)), math.atan2(dy, dx), math.hypot(dx, dy) / speed, speed)
+            for (x, y), (dx, dy) in zip(vertices[:-1], steps)]
 
 
 def corner_segments(leg: float = 20.0, feedrate_m_per_min: float = 3.0,

@@ -83,11 +83,6 @@ def loop(name: str, gains: CCCGains, path: str, plant: str | tuple[dict, dict] =
     return System(components, system.connections, system.step)
 
 
-def xy_plant(plant: str | tuple[dict, dict]) -> XYPlant:
-    """The design model's plant of a PLANT_CASES key or an (x, y) pair of axis parameters."""
-    x_axis, y_axis = PLANT_CASES[plant] if isinstance(plant, str) else plant
-    return XYPlant(n_x=x_axis["n"], m_x=x_axis["m"], n_y=y_axis["n"], m_y=y_axis["m"])
-
 
 def step_system(name: str, gains: CCCGains, axis: str, theta_deg: float,
                 step: float = STEP_S) -> System:
