@@ -29,8 +29,9 @@ from ..design import contour_paths  # noqa: E402
 from ..design.ccc import (GAIN_SETS, HORIZON_S, OVERSHOOT_ANGLE_X_DEG,  # noqa: E402
                           OVERSHOOT_ANGLE_Y_DEG, OVERSHOOT_HORIZON_S, PLANT, TUNING_ANGLE_DEG,
                           CCCGains, XYPlant)
-from ..design.ccc_tuning import (DEFAULT_BOUNDS, MAX_OVERSHOOT_PCT, PAPER_TABLE4,  # noqa: E402
-                                 STABILITY_MARGIN, WEIGHTS, TuningResult, design_rows, tune)
+from ..design.ccc_tuning import (CONSTRAINT_TOLERANCE, DEFAULT_BOUNDS,  # noqa: E402
+                                 MAX_OVERSHOOT_PCT, PAPER_TABLE4, STABILITY_MARGIN, WEIGHTS,
+                                 TuningResult, design_rows, tune)
 from ..design.kharitonov import PAPER_NAMES  # noqa: E402
 from ..loops_contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
                              radial_error, uncoupled_loop)
@@ -625,7 +626,8 @@ Gains (Table 3, and ours):
 {chr(10).join(gain_table)}
 
 Our SQP (scipy SLSQP from the uncoupled design): objective F = {tuning.objective:.4g} (F = 1 at
-the initial design; the paper's Table 4 gives 0.529), {constraints}, {tuning.n_evaluations} model
+the initial design; the paper's Table 4 gives 0.529), {constraints} (each g <= 0 met to within
+{CONSTRAINT_TOLERANCE:g}, SLSQP's accuracy on active constraints), {tuning.n_evaluations} model
 evaluations in {tuning.n_iterations} iterations ({tuning.message}; its wall time is under Run
 information). Choices the paper does not state: bounds x^L, x^U = {bounds}; weights
 w = {WEIGHTS}; g5, g6 as overshoot <= {MAX_OVERSHOOT_PCT} % rather than the printed "< 0 %",
