@@ -435,16 +435,20 @@ def _demo_rows(out_dir) -> list[Row]:
 # --- figures ------------------------------------------------------------------------------
 
 #: under every circle figure: what the small sawtooth is
-POLYGON_CAPTION = ("The small sawtooth is the 1024-gon: every 6.1 ms (one 0.31 mm chord) the command "
-                   "turns by 0.35 deg, eq. 8's gains and the contour error switch to the new chord "
-                   "and the CCC's derivative kicks; between vertices the command itself lies up to "
-                   "0.24 \u00b5m inside the circle.")
+_SIDES, _RADIUS_MM, _SPEED_MM_S = 1024, 50.0, 50.0  # the ContourReference's polygon at 3 m/min
+_CHORD_MM = 2 * _RADIUS_MM * math.sin(math.pi / _SIDES)
+POLYGON_CAPTION = (
+    f"The small sawtooth is the {_SIDES}-gon: every {1e3 * _CHORD_MM / _SPEED_MM_S:.1f} ms (one "
+    f"{_CHORD_MM:.2f} mm chord) the command turns by {360 / _SIDES:.2f} deg, eq. 8's gains and the "
+    "contour error switch to the new chord and the CCC's derivative kicks; between vertices the "
+    f"command itself lies up to {1e3 * _RADIUS_MM * (1 - math.cos(math.pi / _SIDES)):.2f} "
+    "\u00b5m inside the circle.")
 
 
 def _circle_figure(path: Path, circles: dict, keys: list[tuple[str, str]], title: str) -> None:
     """Radial error (um) around the circle on polar axes, zero on the dashed ring."""
     fig = plt.figure(figsize=(7, 7.6))
-    axis = fig.add_axes([0.1, 0.2, 0.8, 0.68], projection="polar")
+    axis = fig.add_axes([0.1, 0.2, 0.8, 0.65], projection="polar")
     limit = 0.0
     styles = {"identified": "-", "case_A": "--", "case_B": ":"}
     for name, plant in keys:
