@@ -196,7 +196,7 @@ def test_design_rows_ids_and_verdicts():
     rows = {r.metric: r for r in design_rows(TABLE1)}
     expected = ["rc.regeneration_spectrum.max", "rc.regeneration_spectrum.max_c2_0",
                 "rc.closed_loop.max_pole_magnitude", "rc.stability_theorem", "rc.q.cutoff",
-                "lq.nbar"] + [f"rc.plant.charpoly.a{i}" for i in range(1, 5)] \
+                "lq.nbar", "rc.plant.frequency_sum"] + [f"rc.plant.charpoly.a{i}" for i in range(1, 4)] \
         + [f"lq.K{i}" for i in range(1, 5)]
     assert set(expected) <= set(rows)
     assert rows["rc.stability_theorem"].ours == "stable"
@@ -204,7 +204,23 @@ def test_design_rows_ids_and_verdicts():
     assert rows["lq.K1"].verdict.startswith("paper inconsistent")
     named = {r.metric: r for r in design_rows(MATCHING, "coupling")}
     assert all(m.startswith(("rc.coupling.", "lq.coupling.")) for m in named)
-    assert named["rc.coupling.plant.charpoly.a1"].verdict.startswith("matches")
-    assert all(named[f"lq.coupling.K{i}"].verdict == "matches" for i in range(1, 5))
+    assert named["rc.coupling.plant.charpoly.a1"].status == "reproduced"
+    assert all(named[f"lq.coupling.K{i}"].status == "reproduced" for i in range(1, 5))
+    assert "rc.plant.charpoly.a4" not in rows
     with pytest.raises(ValueError, match="set_name"):
         design_rows(TABLE1, "bad name")
+
+
+def test_prefilter_note_and_printed_design_dc_gain_on_table1():
+    rows = {r.metric: r for r in design_rows(TABLE1)}
+    # independent: DC gain of u = Nbar r - K x on the plant, -C (A - B K)^-1 B Nbar
+    plant = continuous_plant(TABLE1)
+    def dc(K, nbar):
+        closed = plant.A - plant.B @ np.atleast_2d(K)
+        return float(-(plant.C @ np.linalg.solve(closed, plant.B))[0, 0] * nbar)
+    K_ours = ct.lqr(plant, lq.PAPER_Q, lq.PAPER_R)[0]
+    assert rows["lq.printed_design.dc_gain"].ours == pytest.approx(dc(lq.PRINTED_K, 721.03), rel=1e-9)
+    assert dc(lq.PRINTED_K, 721.03) == pytest.approx(1.544, abs=1e-3)
+    # the 2.236 of the Nbar note is the printed Nbar with OUR K, and the note says so
+    with_our_k = dc(K_ours, 721.03)
+    assert f"with this row's K it gives DC gain {with_our_k:.4g}" in rows["lq.nbar"].note
