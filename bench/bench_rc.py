@@ -16,7 +16,7 @@ import time
 
 from cosim.loops import two_mass_loop
 from cosim.master import simulate
-from cosim.numpy_loops import repetitive_loop
+from cosim.loops.two_mass_numpy import repetitive_loop
 from measure import best_of_alternating, master_share
 
 STOP_S = 20.0

@@ -45,11 +45,11 @@ from cosim.design.ccc import GAIN_SETS  # noqa: E402
 from cosim.design.ccc_tuning import tune  # noqa: E402
 from cosim.experiments.pid import WINDOW_S  # noqa: E402
 from cosim.loops import fmu, two_mass_loop  # noqa: E402
-from cosim.loops_contour import ccc_loop, path_duration  # noqa: E402
-from cosim.loops_pid import BENCHMARK_REFERENCE, pid_gains, shaped_pid_loop  # noqa: E402
+from cosim.loops.contour import ccc_loop, path_duration  # noqa: E402
+from cosim.loops.shaped_pid import BENCHMARK_REFERENCE, pid_gains, shaped_pid_loop  # noqa: E402
 from cosim.master import simulate  # noqa: E402
-from cosim.numpy_loops import repetitive_loop  # noqa: E402
-from cosim.numpy_loops_contour import ccc_polygon_loop  # noqa: E402
+from cosim.loops.two_mass_numpy import repetitive_loop  # noqa: E402
+from cosim.loops.contour_numpy import ccc_polygon_loop  # noqa: E402
 from cosim.system import Component, System  # noqa: E402
 
 STEP_S = 1e-3
@@ -69,7 +69,7 @@ print(int(peak_kb) * 1024, os.path.getsize(sink), flush=True)
 
 def shaped_pid_numpy(steps: int, profile, gains: dict, plant: pid.TwoMassDesignPlant,
                      h: float = STEP_S) -> tuple[np.ndarray, np.ndarray]:
-    """Paper 001's loop of ``loops_pid.shaped_pid_loop`` in plain numpy: x1, x2 (m) at t_0 ...
+    """Paper 001's loop of ``loops.shaped_pid.shaped_pid_loop`` in plain numpy: x1, x2 (m) at t_0 ...
     t_steps. u = PID(r - x1) + F_ref with the PIDController's backward Euler law; the free
     two-mass plant (k1 = k3 = 0, spring k and damper b between the masses, input gain g_a) by
     exact zero-order hold; F_ref and r from the shaped profile."""

@@ -22,7 +22,7 @@ from contour_reference import (CIRCLE, CIRCLE_PATH, CORNER_PATH, LINE, LINE_PATH
                                contour_path, feed_speed, polygon_vertices)
 from servo_axis import axis_matrices, axis_step_matrices
 
-from cosim.loops_contour import (CONTOUR_LOOPS, ccc_loop, contour_error, path_duration,
+from cosim.loops.contour import (CONTOUR_LOOPS, ccc_loop, contour_error, path_duration,
                                  radial_error, uncoupled_loop)
 from cosim.master import SimulationError, on_grid, simulate
 from cosim.system import Component, System

@@ -163,8 +163,8 @@ def test_fmpy_command_line_runs_the_repetitive_loop(loop_dir, tmp_path):
 
 def test_each_default_experiment_covers_the_papers_figure(loop_dir):
     from cosim.experiments.pid import WINDOW_S
-    from cosim.loops_contour import path_duration
-    from cosim.loops_pid import move_time
+    from cosim.loops.contour import path_duration
+    from cosim.loops.shaped_pid import move_time
 
     covers = {"RepetitiveLoop": 10 * 2.0,  # the ten periods L of Fig. 4
               "ShapedPIDLoop": move_time() + WINDOW_S,  # the move and the residual-vibration window

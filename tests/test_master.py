@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cosim.master import SimulationError, simulate
-from cosim.numpy_loops import repetitive_loop
+from cosim.loops.two_mass_numpy import repetitive_loop
 from cosim.system import Component, LinearTransformation, System, WiringError, evaluation_order
 
 

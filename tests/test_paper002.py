@@ -12,7 +12,7 @@ from cosim.design.ccc import GAIN_SETS, OVERSHOOT_ANGLE_Y_DEG, TUNING_ANGLE_DEG
 from cosim.design.ccc_tuning import CONSTRAINT_TOLERANCE
 from cosim.experiments import ccc
 from cosim.report import write_report
-from cosim.loops_contour import path_duration
+from cosim.loops.contour import path_duration
 from cosim.testing import assert_below
 
 SETS = ("uncoupled", "trial", "paper_optimal", "ours")

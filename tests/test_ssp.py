@@ -16,8 +16,8 @@ from lxml import etree
 from cosim.design import pid
 from cosim.design.ccc import GAIN_SETS
 from cosim.loops import fmu, two_mass_loop
-from cosim.loops_contour import ccc_loop, uncoupled_loop
-from cosim.loops_pid import pid_gains, shaped_pid_loop
+from cosim.loops.contour import ccc_loop, uncoupled_loop
+from cosim.loops.shaped_pid import pid_gains, shaped_pid_loop
 from cosim.master import simulate
 from cosim.ssp import NS, SSPError, export_ssp, load_ssp
 from cosim.system import (ArchiveError, ArchiveLimits, Component, LinearTransformation, System,

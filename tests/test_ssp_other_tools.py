@@ -25,8 +25,8 @@ def experiment_stop_time(loop: str) -> float:
     """How long the experiments run ``loop`` (s), on the 1 ms grid: what ``cosim export-ssp``
     writes once cli.py passes it (see the ssp branch's report)."""
     from cosim.experiments import ccc, pid, rc
-    from cosim.loops_contour import path_duration
-    from cosim.loops_pid import move_time
+    from cosim.loops.contour import path_duration
+    from cosim.loops.shaped_pid import move_time
 
     if loop in TWO_MASS_CONTROLLERS:
         return rc.PERIODS * rc.PERIOD_S

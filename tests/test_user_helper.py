@@ -9,7 +9,7 @@ import pytest
 
 from cosim.design.ccc import GAIN_SETS
 from cosim.loops import fmu, two_mass_loop
-from cosim.loops_contour import ccc_loop, contour_error, path_duration, uncoupled_loop
+from cosim.loops.contour import ccc_loop, contour_error, path_duration, uncoupled_loop
 from cosim.ssp import export_ssp
 from cosim.master import on_grid
 from cosim.testing import assert_below, max_contour_error, peak, replace_fmu, rms, run

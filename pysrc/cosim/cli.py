@@ -44,8 +44,8 @@ def loop_systems() -> dict:
     from .design import pid
     from .design.ccc import GAIN_SETS
     from .loops import TWO_MASS_CONTROLLERS, two_mass_loop
-    from .loops_contour import PATHS, ccc_loop, uncoupled_loop
-    from .loops_pid import pid_gains, shaped_pid_loop
+    from .loops.contour import PATHS, ccc_loop, uncoupled_loop
+    from .loops.shaped_pid import pid_gains, shaped_pid_loop
 
     systems = {controller: (lambda c=controller: two_mass_loop(c)) for controller in TWO_MASS_CONTROLLERS}
     systems["pid"] = lambda: shaped_pid_loop(pid_gains(pid.benchmark_design()), pid.BENCHMARK)
@@ -60,8 +60,8 @@ def loop_stop_time(name: str) -> float:
     the duration an SSP archive of it states, so another tool runs the same experiment."""
     from . import master
     from .experiments import ccc, pid, rc
-    from .loops_contour import path_duration
-    from .loops_pid import move_time
+    from .loops.contour import path_duration
+    from .loops.shaped_pid import move_time
 
     if name in RC_CONTROLLERS:
         return rc.PERIODS * rc.PERIOD_S

@@ -5,8 +5,8 @@
     fmpy simulate fmus/ContourLoop.fmu --output-file ccc.csv       # paper 002, the circle
 
 Each is a model of its own (models/closed_loop.py) over the package's FMI layer, like every single
-FMU: it runs the component models of the System it packs (``loops``, ``loops_pid``,
-``loops_contour``) with the ordered master's schedule compiled in, so at any communication step a
+FMU: it runs the component models of the System it packs (``loops``, ``loops.shaped_pid``,
+``loops.contour``) with the ordered master's schedule compiled in, so at any communication step a
 host chooses it equals ``simulate(..., algorithm="ordered")`` of the separate FMUs, sample for
 sample. Tools whose masters are Jacobi (most are) cannot run the separate FMUs of these loops
 without a one-step delay that makes paper 000's loop diverge; the loop FMU spares them that.
@@ -58,12 +58,12 @@ def _repetitive_loop() -> System:
 
 def _shaped_pid_loop() -> System:
     from .design.pid import benchmark_design
-    from .loops_pid import pid_gains, shaped_pid_loop
+    from .loops.shaped_pid import pid_gains, shaped_pid_loop
     return shaped_pid_loop(pid_gains(benchmark_design()))
 
 
 def _contour_loop() -> System:
-    from .loops_contour import ccc_loop
+    from .loops.contour import ccc_loop
     return ccc_loop({}, path="polygon")
 
 

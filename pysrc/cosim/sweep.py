@@ -175,7 +175,7 @@ RC = Experiment(
 def _pid_controller() -> tuple[dict[str, float], float]:
     """The benchmark design's PID gains and the shaped move's T_f (s): once per process."""
     from .design import pid
-    from .loops_pid import move_time, pid_gains
+    from .loops.shaped_pid import move_time, pid_gains
 
     return pid_gains(pid.benchmark_design()), move_time({"shaped": True})
 
@@ -183,7 +183,7 @@ def _pid_controller() -> tuple[dict[str, float], float]:
 def _pid_metrics(values: Mapping[str, float]) -> dict[str, float]:
     from .design import pid
     from .experiments.pid import WINDOW_S, Move
-    from .loops_pid import shaped_pid_loop
+    from .loops.shaped_pid import shaped_pid_loop
     from .master import on_grid, simulate
 
     gains, t_f = _pid_controller()
@@ -227,7 +227,7 @@ def _ccc_metrics(values: Mapping[str, float]) -> dict[str, float]:
     from .design.ccc import GAIN_SETS
     from .experiments import ccc
     from .loops import fmu
-    from .loops_contour import path_duration, radial_error
+    from .loops.contour import path_duration, radial_error
     from .master import on_grid, simulate
     from .system import Component
 

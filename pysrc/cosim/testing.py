@@ -1,6 +1,6 @@
 """Co-simulation tests in a few lines: run a system (or an .ssp archive), measure, assert.
 
-    from cosim.loops_contour import ccc_loop, path_duration
+    from cosim.loops.contour import ccc_loop, path_duration
     from cosim.master import on_grid
     from cosim.testing import assert_below, max_contour_error, replace_fmu, run
 
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .loops_contour import contour_error, radial_error
+from .loops.contour import contour_error, radial_error
 from .master import Result, simulate
 from .ssp import load_ssp
 from .system import Component, System

@@ -33,7 +33,7 @@ from ..design.ccc_tuning import (CONSTRAINT_TOLERANCE, DEFAULT_BOUNDS,  # noqa: 
                                  MAX_OVERSHOOT_PCT, PAPER_TABLE4, STABILITY_MARGIN, WEIGHTS,
                                  TuningResult, design_rows, tune)
 from ..design.kharitonov import PAPER_NAMES  # noqa: E402
-from ..loops_contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
+from ..loops.contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
                              radial_error, uncoupled_loop)
 from ..master import Result, on_grid, simulate  # noqa: E402
 from ..report import Row, number_or_diverges, verdict as paper_verdict  # noqa: E402

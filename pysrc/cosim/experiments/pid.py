@@ -22,7 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 
 from ..design import pid
-from ..loops_pid import BENCHMARK_REFERENCE, move_time, pid_gains, shaped_pid_loop
+from ..loops.shaped_pid import BENCHMARK_REFERENCE, move_time, pid_gains, shaped_pid_loop
 from ..master import Result, on_grid, simulate
 from ..report import Row, verdict
 

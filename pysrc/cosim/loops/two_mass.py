@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import fmu_folder
-from .system import Component, System
+from .. import fmu_folder
+from ..system import Component, System
 
 
 def fmu_dir() -> Path:

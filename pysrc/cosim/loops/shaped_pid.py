@@ -14,10 +14,10 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from .design.pid import BENCHMARK, PidDesign, TwoMassDesignPlant, two_mass_plant_parameters
-from .loops import fmu
-from .master import simulate
-from .system import Component, System
+from ..design.pid import BENCHMARK, PidDesign, TwoMassDesignPlant, two_mass_plant_parameters
+from .two_mass import fmu
+from ..master import simulate
+from ..system import Component, System
 
 #: ShapedReference parameters of the benchmark (section 4): omega_0 = 1, gamma = 10 %, n = 11,
 #: x_f = 10 m, F_peak = F_max = 0.05 N, moving mass m1 + m2 = 2 kg

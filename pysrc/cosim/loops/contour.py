@@ -20,9 +20,9 @@ from typing import Mapping
 
 import numpy as np
 
-from .loops import fmu
-from .master import Result
-from .system import Component, System, model_description
+from .two_mass import fmu
+from ..master import Result
+from ..system import Component, System, model_description
 
 #: ContourReference path codes
 PATHS = {"line": 0, "polygon": 1, "circle": 2, "corner": 3}

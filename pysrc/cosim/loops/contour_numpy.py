@@ -1,5 +1,5 @@
 """Paper 002's contouring loop written directly in numpy, without FMUs: the baseline the FMU
-co-simulation of ``loops_contour.ccc_loop`` on the polygon is benchmarked against, and must equal
+co-simulation of ``loops.contour.ccc_loop`` on the polygon is benchmarked against, and must equal
 sample for sample.
 
     commanded point on the R-circle's N-gon at the feedrate -> cross-coupled controller (eqs. 6-8,
