@@ -275,7 +275,8 @@ def test_values_inside_the_ranges_that_blow_up_fail_the_step_naming_the_output(u
     assert all(r["finite"] is not False for r in results)
 
 
-def test_a_wrong_guid_or_resource_location_gets_null_and_one_error(unpacked, tmp_path):
+@pytest.mark.parametrize("name", ["TwoMassPlant", "RepetitiveLoop", "native/TwoMassPlant"])
+def test_a_wrong_guid_or_resource_location_gets_null_and_one_error(unpacked, tmp_path, name):
     script = """
 import pathlib, sys, json
 from ctypes import byref
@@ -301,16 +302,21 @@ for guid, location, kind in [("{wrong}", None, 1), (md.guid, "", 1), (md.guid, "
         fmu.freeInstance()
 print(json.dumps(out))
 """
-    fmu, folder, _ = unpacked["TwoMassPlant"]
+    fmu, folder, _ = unpacked[name]
     import json
 
     done = subprocess.run([sys.executable, "-c", script, fmu, folder], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     outcomes = json.loads(done.stdout)
-    for (created, log), needle in zip(outcomes, ["GUID '{wrong}' is not this FMU's", "fmuResourceLocation is empty",
-                                                 "is not a file URI", "is not a file URI",
-                                                 "is not a readable folder", "is not fmi2CoSimulation"]):
-        assert not created and len(log) == 1 and needle in log[0], (needle, log)
+    expected = ["GUID '{wrong}' is not this FMU's", "fmuResourceLocation is empty", "is not a file URI",
+                "is not a file URI", "is not a readable folder", "is not fmi2CoSimulation"]
+    if name.startswith("native/"):  # a native model loads no file: any resource location will do
+        expected = [expected[0], None, None, None, None, expected[-1]]
+    for (created, log), needle in zip(outcomes, expected):
+        if needle is None:
+            assert created and log == [], log
+        else:
+            assert not created and len(log) == 1 and needle in log[0], (needle, log)
 
 
 def test_two_builds_of_one_model_that_differ_run_side_by_side_in_one_process(fmu_dir, tmp_path):
