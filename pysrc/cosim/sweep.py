@@ -789,6 +789,7 @@ def histogram_figure(path: Path, plan: SweepPlan, records: list[dict]) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     experiment = EXPERIMENTS[plan.experiment]
     ok = [r for r in records if r["status"] == "ok"]
@@ -807,6 +808,8 @@ def histogram_figure(path: Path, plan: SweepPlan, records: list[dict]) -> None:
                 axis.legend(fontsize=8)
         axis.set_xlabel(f"{name} [{experiment.metrics[name][0]}]")
         axis.set_ylabel("samples")
+        axis.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts of samples are whole
+        axis.xaxis.set_major_locator(MaxNLocator(nbins=5))  # long tick labels must not overlap
         axis.grid(True, alpha=0.3)
     for axis in list(axes.flat)[len(names):]:
         axis.set_visible(False)
