@@ -1,6 +1,7 @@
 """servo-fmu's own FMI layer, and the build of its Python back end into pythonfmu FMUs (Linux x86-64).
 
-The layer (``fmi2_layer.c`` over the interface ``fmu_layer.h``) implements every fmi2* function
+The layer (``fmi2_layer.c`` and ``fmi3_layer.c``, the fronts of FMI 2.0 and 3.0, over the shared
+``layer_core.c``; below them the interface ``fmu_layer.h``) implements every FMI function
 once for both flavours of a model: the FMI state machine, the host's arguments checked against the
 variable table of the modelDescription, finite outputs, and the saved-state format. Below it runs a
 back end: ``python_model.c`` + ``bridge.py`` (the model in the host's Python interpreter) or a
@@ -40,7 +41,7 @@ HOST_PACKAGES = ("numpy", "scipy")
 """Packages every servo-fmu model imports; a host's Python must provide them."""
 
 _HERE = pathlib.Path(__file__).parent
-LAYER_SOURCES = (_HERE / "fmi2_layer.c", _HERE / "fmu_layer.h")
+LAYER_SOURCES = (_HERE / "fmi2_layer.c", _HERE / "layer_core.c", _HERE / "layer_core.h", _HERE / "fmu_layer.h")
 _PYTHON_SOURCES = (_HERE / "python_model.c", _HERE / "bridge.py")
 _PLATFORM = "linux64"
 
@@ -75,7 +76,7 @@ def _compile_command(output: pathlib.Path, generated: pathlib.Path, python_versi
         f'-DFMI_EXPORT_REQUIRED_MODULES="{",".join(HOST_PACKAGES)}"',
         f'-DFMI_EXPORT_LIBPYTHON="{libpython_path()}"', "-DMODEL_NEEDS_RESOURCES=1",
         "-I", str(generated), "-I", str(_HERE), "-I", sysconfig.get_paths()["include"], "-I", str(fmi2_headers()),
-        str(_HERE / "fmi2_layer.c"), str(_HERE / "python_model.c"), "-o", str(output),
+        str(_HERE / "fmi2_layer.c"), str(_HERE / "layer_core.c"), str(_HERE / "python_model.c"), "-o", str(output),
         "-pthread", "-ldl", "-lm", "-Wl,--no-undefined",  # proves no Python function is linked directly
     ]
 
