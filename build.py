@@ -27,6 +27,8 @@ NATIVE_BUILD = ROOT / "build" / "native"
 HASHES = FMUS / ".build-hashes.json"
 NATIVE_FMUS = FMUS / "native"
 NATIVE_HASHES = NATIVE_FMUS / ".build-hashes.json"
+FMI3_FMUS = NATIVE_FMUS / "fmi3"
+FMI3_HASHES = FMI3_FMUS / ".build-hashes.json"
 
 
 def _model_class(tree: ast.Module) -> str | None:
@@ -167,6 +169,35 @@ def build_native(force: bool = False) -> list[Path]:
     return fmus
 
 
+def build_fmi3(native_fmus: list[Path], force: bool = False) -> list[Path]:
+    """The FMI 3.0 archive of every native FMI 2.0 FMU, in fmus/native/fmi3/: x86_64-linux, and
+    x86_64-windows where mingw-w64 is installed. Rebuilt when the FMI 2.0 archive or fmi_export/
+    changes."""
+    from fmi_export import fmi3, native
+
+    platforms = ("x86_64-linux", "x86_64-windows") if native.windows_compiler() else ("x86_64-linux",)
+    FMI3_FMUS.mkdir(parents=True, exist_ok=True)
+    hashes = json.loads(FMI3_HASHES.read_text()) if FMI3_HASHES.exists() else {}
+    fmus = []
+    for source in native_fmus:
+        target = FMI3_FMUS / source.name
+        digest = hashlib.sha256(" ".join(platforms).encode())
+        for path in [Path(__file__), source, *sorted((ROOT / "fmi_export").glob("*"))]:
+            if path.is_file():
+                digest.update(path.name.encode() + path.read_bytes())
+        if force or not target.exists() or hashes.get(source.stem) != digest.hexdigest():
+            print(f"building {target.relative_to(ROOT)}")
+            fmi3.build_fmi3_fmu(source, target, platforms)
+            problems = _validate(target)
+            if problems:
+                target.unlink()
+                raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
+            hashes[source.stem] = digest.hexdigest()
+            FMI3_HASHES.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
+        fmus.append(target)
+    return fmus
+
+
 def _validate(fmu: Path) -> list[str]:
     from fmpy.validation import validate_fmu
 
@@ -190,6 +221,8 @@ def main() -> None:
     fmus = build(force=args.force) + build_loops()
     native = build_native(force=args.force)  # from the Python FMUs' modelDescriptions
     print(f"{len(native)} native FMUs up to date in {NATIVE_FMUS.relative_to(ROOT)}/")
+    fmi3 = build_fmi3(native, force=args.force)
+    print(f"{len(fmi3)} FMI 3.0 native FMUs up to date in {FMI3_FMUS.relative_to(ROOT)}/")
     print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/")
 
 
