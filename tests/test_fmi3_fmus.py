@@ -8,8 +8,10 @@ of the package's one FMI layer.
 - a saved, serialised and restored state reproduces a run, in the same and in a fresh instance;
 - misuse returns fmi3Error with the layer's messages, and leaves the instance where the standard
   says (Terminated after an error);
+- a C host with no Python runs them;
 - slow group: every x86_64-windows binary under wine, in a C host built with mingw-w64, gives the
-  x86_64-linux outputs to 1e-12.
+  x86_64-linux outputs to 1e-12; fmpy compiles every FMU from its sources/buildDescription.xml and
+  the result simulates as the shipped binary.
 """
 from __future__ import annotations
 
@@ -320,3 +322,21 @@ def test_every_x86_64_windows_binary_runs_under_wine_and_gives_the_linux_outputs
     assert linux.shape == windows.shape and linux.shape[0] == 301
     scale = np.maximum(1.0, np.max(np.abs(linux), axis=0))
     assert np.all(np.abs(windows - linux) <= 1e-12 * scale), float(np.max(np.abs(windows - linux) / scale))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", MODELS)
+def test_every_fmi3_fmu_compiles_from_its_build_description_with_fmpy_and_simulates_as_shipped(fmi3_dir, tmp_path,
+                                                                                               name):
+    from fmpy.build import build_platform_binary
+
+    unpacked = Path(extract(str(fmi3_dir / f"{name}.fmu"), str(tmp_path / "unpacked")))
+    shipped = simulate_fmu(str(unpacked), stop_time=0.3, output_interval=1e-3)
+    (unpacked / "binaries" / "x86_64-linux" / f"{name}.so").unlink()
+    build_dir = tmp_path / "build"
+    build_dir.mkdir()
+    build_platform_binary(unpacked, build_dir)
+    assert (unpacked / "binaries" / "x86_64-linux" / f"{name}.so").is_file()
+    compiled = simulate_fmu(str(unpacked), stop_time=0.3, output_interval=1e-3)
+    for column in shipped.dtype.names:
+        np.testing.assert_allclose(compiled[column], shipped[column], rtol=1e-12, atol=1e-15, err_msg=column)
