@@ -167,6 +167,38 @@ def build_native(force: bool = False) -> list[Path]:
     return fmus
 
 
+def build_native_loops(force: bool = False) -> list[Path]:
+    """The papers' closed loops as native FMUs (fmus/native/<Loop>.fmu), each from its Python loop
+    FMU and its components' C twins, for the platforms of build_native."""
+    from fmi_export import native
+
+    sys.path.insert(0, str(ROOT / "pysrc"))
+    try:
+        from cosim.loop_fmus import LOOP_FMU_FILES
+    finally:
+        sys.path.remove(str(ROOT / "pysrc"))
+    platforms = ("linux64", "win64") if native.windows_compiler() else ("linux64",)
+    twins = {model_class_name(s): s.with_suffix(".c") for s in model_scripts() if s.with_suffix(".c").exists()}
+    hashes = json.loads(NATIVE_HASHES.read_text()) if NATIVE_HASHES.exists() else {}
+    fmus = []
+    for python_loop in (FMUS / name for name in LOOP_FMU_FILES):
+        target = NATIVE_FMUS / python_loop.name
+        digest = hashlib.sha256(" ".join(platforms).encode())
+        for path in [Path(__file__), *native.loop_inputs(python_loop, FMUS, twins)]:
+            digest.update(path.name.encode() + path.read_bytes())
+        if force or not target.exists() or hashes.get(python_loop.stem) != digest.hexdigest():
+            print(f"building {target.relative_to(ROOT)}")
+            native.build_native_loop_fmu(python_loop, FMUS, twins, target, platforms)
+            problems = _validate(target)
+            if problems:
+                target.unlink()
+                raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
+            hashes[python_loop.stem] = digest.hexdigest()
+            NATIVE_HASHES.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
+        fmus.append(target)
+    return fmus
+
+
 def _validate(fmu: Path) -> list[str]:
     from fmpy.validation import validate_fmu
 
@@ -189,6 +221,7 @@ def main() -> None:
     args = parser.parse_args()
     fmus = build(force=args.force) + build_loops()
     native = build_native(force=args.force)  # from the Python FMUs' modelDescriptions
+    native += build_native_loops(force=args.force)  # from the Python loop FMUs
     print(f"{len(native)} native FMUs up to date in {NATIVE_FMUS.relative_to(ROOT)}/")
     print(f"{len(fmus)} FMUs up to date in {FMUS.relative_to(ROOT)}/")
 

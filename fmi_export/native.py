@@ -124,3 +124,199 @@ def build_native_fmu(python_fmu: Path, model_c: Path, output: Path, platforms: t
                 target.writestr(f"sources/{name}", sources[name])
         os.replace(partial, output)
     return output
+
+
+# --- loop FMUs -------------------------------------------------------------------------------
+# A paper's closed loop (cosim.loop_fmus) as one native FMU, made from its Python loop FMU: the
+# same modelDescription, and the components, links, outputs and internal step of the ClosedLoop
+# subclass that FMU carries, compiled into loop_info.h for the generic loop back end
+# models/closed_loop.c. Each component model's C twin is its own translation unit,
+# component_<Model>.c, which renames its model_* functions <Model>_model_* and includes the twin
+# from sources/<Model>/ beside that model's own model_info.h (a quoted include looks in the
+# including file's folder first): a plain compile of the listed sources builds the loop, with no
+# per-file flags a tool would have to know.
+
+LOOP_BACK_END = Path(__file__).resolve().parents[1] / "models" / "closed_loop.c"
+BACK_END_FUNCTIONS = ("model_instantiate", "model_free", "model_setup_experiment", "model_enter_initialization",
+                      "model_exit_initialization", "model_get_real", "model_set_real", "model_get_integer",
+                      "model_set_integer", "model_get_boolean", "model_set_boolean", "model_get_string",
+                      "model_set_string", "model_do_step", "model_save_state", "model_load_state")
+_LOOP_TYPES = {"Real": "VAR_REAL", "Integer": "VAR_INTEGER", "Boolean": "VAR_BOOLEAN"}
+
+
+class LoopLayout:
+    """What a Python loop FMU's ClosedLoop subclass compiles in: ``components`` (name -> model
+    class name, in the loop's order), ``connections`` (("component.output", "component.input"), in
+    evaluation order), ``outputs`` (loop output -> "component.output"), ``internal_step`` (s) and
+    ``max_internal_steps`` (closed_loop.py's MAX_INTERNAL_STEPS)."""
+
+    def __init__(self, python_loop_fmu: Path):
+        import ast
+
+        with zipfile.ZipFile(python_loop_fmu) as archive:
+            self.description = archive.read("modelDescription.xml")
+            package, _, module = archive.read("resources/slavemodule.txt").decode().strip().rpartition(".")
+            loop_source = archive.read(f"resources/{package}/{module}.py").decode()
+            base_source = archive.read(f"resources/{package}/closed_loop.py").decode()
+        body = next(node for node in ast.parse(loop_source).body if isinstance(node, ast.ClassDef)).body
+        values = {target.id: node.value for node in body if isinstance(node, ast.Assign)
+                  for target in node.targets if isinstance(target, ast.Name)}
+        self.components = {ast.literal_eval(key): value.id
+                           for key, value in zip(values["components"].keys, values["components"].values)}
+        self.connections = ast.literal_eval(values["connections"])
+        self.outputs = ast.literal_eval(values["outputs"])
+        self.internal_step = float(ast.literal_eval(values["internal_step"]))
+        constants = {target.id: node.value for node in ast.parse(base_source).body if isinstance(node, ast.Assign)
+                     for target in node.targets if isinstance(target, ast.Name)}
+        self.max_internal_steps = int(ast.literal_eval(constants["MAX_INTERNAL_STEPS"]))
+
+    def models(self) -> list[str]:
+        """The model classes of the components, each once, in the order they first appear."""
+        return list(dict.fromkeys(self.components.values()))
+
+
+def _variables(description: bytes) -> dict[str, ET.Element]:
+    return {v.get("name"): v for v in ET.fromstring(description).find("ModelVariables")}
+
+
+def _type_of(variable: ET.Element) -> ET.Element:
+    return next(child for child in variable if child.tag in ("Real", "Integer", "Boolean", "String"))
+
+
+def _variable_row(variable: ET.Element, name: str) -> str:
+    """A Variable initialiser (fmu_layer.h) for one input of a component, named ``name``."""
+    from . import ANNOTATION_TOOL, _CAUSALITIES, _VARIABILITIES, _c_double, _c_literal
+
+    kind = _type_of(variable)
+    bounds = variable.find(f"Annotations/Tool[@name='{ANNOTATION_TOOL}']/Bounds")
+    exclusive = {side: int(bounds is not None and bounds.get(f"exclusive{side}") == "true") for side in ("Min", "Max")}
+    return (f'{{{variable.get("valueReference")}u, "{_c_literal(name)}", VAR_REAL, '
+            f'{_CAUSALITIES[variable.get("causality", "local")]}, '
+            f'{_VARIABILITIES[variable.get("variability", "continuous")]}, '
+            f'{int(kind.get("min") is not None)}, {exclusive["Min"]}, {_c_double(kind.get("min"))}, '
+            f'{int(kind.get("max") is not None)}, {exclusive["Max"]}, {_c_double(kind.get("max"))}, '
+            f'"{_c_literal(kind.get("unit", ""))}"}}')
+
+
+def loop_info_header(layout: LoopLayout, component_descriptions: dict[str, bytes]) -> str:
+    """loop_info.h for models/closed_loop.c: the loop's components with their models' function
+    tables, the links in evaluation order, the exposed outputs and the parameters (loop value
+    reference -> component value reference), from the loop's layout and the modelDescription of
+    each component model (model class name -> its Python FMU's)."""
+    loop_variables = _variables(layout.description)
+    declared = {name: _variables(component_descriptions[cls]) for name, cls in layout.components.items()}
+    index = {name: i for i, name in enumerate(layout.components)}
+
+    def port(text: str, causality: str) -> tuple[str, str, ET.Element]:
+        component, _, name = text.partition(".")
+        variable = declared[component].get(name)
+        if variable is None or variable.get("causality") != causality or _type_of(variable).tag != "Real":
+            raise ValueError(f"{text} is not a Real {causality} of {layout.components[component]}")
+        return component, name, variable
+
+    links = []
+    for source, target in layout.connections:
+        source_component, _, source_variable = port(source, "output")
+        target_component, _, target_variable = port(target, "input")
+        links.append(f'    {{{index[source_component]}, {source_variable.get("valueReference")}u, "{source}", '
+                     f'{index[target_component]}, {_variable_row(target_variable, target)}}},')
+    outputs = []
+    for output, source in layout.outputs.items():
+        component, _, variable = port(source, "output")
+        outputs.append(f'    {{{loop_variables[output].get("valueReference")}u, {index[component]}, '
+                       f'{variable.get("valueReference")}u}}, /* {output} = {source} */')
+    parameters = []
+    for name, variable in loop_variables.items():
+        if variable.get("causality") != "parameter":
+            continue
+        component, _, inner = name.partition(".")
+        kind = _type_of(variable)
+        if kind.tag not in _LOOP_TYPES:
+            raise ValueError(f"loop parameter {name} is a {kind.tag}; loops carry Real, Integer and Boolean ones")
+        text = kind.get("start")
+        start = {"true": "1.0", "false": "0.0"}[text] if kind.tag == "Boolean" else repr(float(text))
+        parameters.append(f'    {{{variable.get("valueReference")}u, {_LOOP_TYPES[kind.tag]}, {index[component]}, '
+                          f'{declared[component][inner].get("valueReference")}u, {start}}}, /* {name} */')
+    if not (links and outputs and parameters):
+        raise ValueError("a loop needs links, outputs and parameters (C has no empty arrays)")
+    return "\n".join([
+        "/* Generated by fmi_export.native.loop_info_header from the Python loop FMU: do not edit. */",
+        '#include "closed_loop.h"',
+        *(f"LOOP_DECLARE_COMPONENT_MODEL({model})" for model in layout.models()),
+        *(f"static const ComponentModel MODEL_{model} = LOOP_COMPONENT_MODEL({model});" for model in layout.models()),
+        "static const LoopComponent LOOP_COMPONENTS[] = {",
+        *(f'    {{"{name}", &MODEL_{cls}}},' for name, cls in layout.components.items()),
+        "};",
+        "/* in the ordered master's evaluation order */",
+        "static const LoopLink LOOP_LINKS[] = {", *links, "};",
+        "static const LoopOutput LOOP_OUTPUTS[] = {", *outputs, "};",
+        "static const LoopParameter LOOP_PARAMETERS[] = {", *parameters, "};",
+        f"#define LOOP_INTERNAL_STEP {layout.internal_step!r}",
+        f"#define LOOP_MAX_INTERNAL_STEPS {layout.max_internal_steps}",
+        "",
+    ])
+
+
+def component_unit(model: str, model_c: Path) -> str:
+    """component_<model>.c: the model's twin as a translation unit of its own in a loop FMU."""
+    return "\n".join([
+        f"/* Generated by fmi_export.native: {model} in a loop FMU, its back end renamed {model}_model_*. */",
+        *(f"#define {function} {model}_{function}" for function in BACK_END_FUNCTIONS),
+        f'#include "{model}/{model_c.name}"',
+        "",
+    ])
+
+
+def loop_inputs(python_loop_fmu: Path, fmu_dir: Path, twins: dict[str, Path]) -> list[Path]:
+    """Every file the native loop FMU of ``python_loop_fmu`` is made of (for a build's hash)."""
+    models = LoopLayout(python_loop_fmu).models()
+    files = {python_loop_fmu, *model_sources(LOOP_BACK_END), *LAYER_SOURCES}
+    for model in models:
+        files |= {fmu_dir / f"{model}.fmu", *model_sources(twins[model])}
+    return sorted(files)
+
+
+def build_native_loop_fmu(python_loop_fmu: Path, fmu_dir: Path, twins: dict[str, Path], output: Path,
+                          platforms: tuple[str, ...]) -> Path:
+    """Write the native FMU of the loop ``python_loop_fmu`` to ``output``: its components' C twins
+    (``twins``: model class name -> models/<model>.c) and their Python FMUs' variable tables (in
+    ``fmu_dir``) under models/closed_loop.c."""
+    layout = LoopLayout(python_loop_fmu)
+    descriptions = {}
+    for model in layout.models():
+        with zipfile.ZipFile(fmu_dir / f"{model}.fmu") as archive:
+            descriptions[model] = archive.read("modelDescription.xml")
+    sources = {path.name: path.read_bytes() for path in model_sources(LOOP_BACK_END)}
+    for path in LAYER_SOURCES:
+        sources[path.name] = path.read_bytes()
+    for name in FMI2_HEADERS:
+        sources[name] = (fmi2_headers() / name).read_bytes()
+    for model in layout.models():
+        twin, *shared = model_sources(twins[model])
+        sources.update({path.name: path.read_bytes() for path in shared})
+        sources[f"{model}/{twin.name}"] = twin.read_bytes()
+        sources[f"{model}/model_info.h"] = variable_table_header(descriptions[model]).encode()
+        sources[f"component_{model}.c"] = component_unit(model, twin).encode()
+    sources["loop_info.h"] = loop_info_header(layout, descriptions).encode()
+    # only the top-level C files are compiled; the twins are included by their component units
+    description = native_model_description(layout.description, sorted(name for name in sources if "/" not in name))
+    root = ET.fromstring(description)
+    root.set("guid", _guid(layout.description, sources))
+    description = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    sources["model_info.h"] = variable_table_header(description).encode()
+    identifier = root.find("CoSimulation").get("modelIdentifier")
+    with tempfile.TemporaryDirectory(prefix="native_loop_fmu_") as work:
+        sources_dir = Path(work) / "sources"
+        for name, content in sources.items():
+            (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)
+            (sources_dir / name).write_bytes(content)
+        binaries = {platform: compile_binary(platform, sources_dir, identifier, Path(work)) for platform in platforms}
+        partial = output.with_suffix(".fmu.partial")
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as target:
+            target.writestr("modelDescription.xml", description)
+            for platform, binary in binaries.items():
+                target.write(binary, f"binaries/{platform}/{binary.name}")
+            for name in sorted(sources):
+                target.writestr(f"sources/{name}", sources[name])
+        os.replace(partial, output)
+    return output
