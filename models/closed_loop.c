@@ -9,8 +9,8 @@
  * number of internal steps, at most LOOP_MAX_INTERNAL_STEPS.
  *
  * The loop keeps the values of its parameters ("component.name"); the components are made again
- * from them, as closed_loop.py's prepare() does, on entering and leaving initialisation and
- * whenever a parameter is set during it. The components get the loop's Instance to log through
+ * from them, as closed_loop.py's prepare() does, on entering initialisation and whenever a
+ * parameter is set during it. The components get the loop's Instance to log through
  * (their messages name their model; the loop adds which component failed).
  *
  * Saved state, in this order: the start time (a double), then for each component in
@@ -111,8 +111,8 @@ static int set_parameter(Loop *loop, const LoopParameter *parameter)
     }
 }
 
-/* Every component made again, with the loop's parameters, through its initialisation, and the
- * links passed once: closed_loop.py's prepare(). */
+/* Every component made, with the loop's parameters, through its initialisation, and the links
+ * passed once: closed_loop.py's prepare(). */
 static int build_components(Loop *loop)
 {
     size_t i, j;
@@ -187,12 +187,13 @@ int model_enter_initialization(void *model)
     return prepare(loop);
 }
 
+/* closed_loop.py makes the components once more here; they would come out as they are (entering
+ * initialisation made them and every parameter set since made them again, and nothing steps in
+ * initialisation mode), so the loop keeps them: a ShapedReference solves its design only once. */
 int model_exit_initialization(void *model)
 {
-    Loop *loop = model;
-    int result = prepare(loop);
-    loop->initialising = 0;
-    return result;
+    ((Loop *)model)->initialising = 0;
+    return 1;
 }
 
 static const LoopParameter *parameter_of(unsigned int vr, VariableType type)

@@ -31,6 +31,7 @@ from fmpy.validation import validate_fmu
 
 from cosim.loop_fmus import LOOPS, with_fmu_dir
 from cosim.master import simulate
+from cosim.system import Component
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fault_campaign import run_in_subprocess  # noqa: E402
@@ -132,7 +133,7 @@ def test_each_native_loop_fmu_equals_the_python_loop_fmu_to_the_twins_rounding(f
 class _Logged:
     """An FMU2Slave of an unpacked FMU whose log messages are kept."""
 
-    def __init__(self, unpacked: Path, name: str):
+    def __init__(self, unpacked: Path, name: str, initialise=None):
         self.messages: list[str] = []
         self.callbacks = fmi2CallbackFunctions()
         self.callbacks.logger = fmi2CallbackLoggerTYPE(
@@ -145,6 +146,8 @@ class _Logged:
         self.fmu.instantiate(callbacks=self.callbacks)
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
+        if initialise is not None:
+            initialise(self.fmu, {v.name: v.valueReference for v in self.description.modelVariables})
         self.fmu.exitInitializationMode()
 
     def run(self, k0: int, k1: int, h: float = 1e-2) -> np.ndarray:
@@ -172,6 +175,34 @@ def test_a_restored_native_loop_state_reproduces_the_run(native_dir, tmp_path, n
         loop.fmu.terminate()
     finally:
         loop.fmu.freeInstance()
+
+
+def test_parameters_set_in_initialisation_mode_reach_the_components(native_dir, tmp_path):
+    """Set after entering initialisation (the components exist already): the loop runs as the
+    master over single FMUs given those parameters."""
+    def initialise(fmu, vr):
+        fmu.setReal([vr["plant.m1"], vr["ctrl.c2"]], [3.0, 800.0])
+        fmu.setInteger([vr["ctrl.N"]], [500])
+        fmu.setBoolean([vr["plant.limit_enabled"]], [True])
+
+    loop = _Logged(Path(extract(str(native_dir / "RepetitiveLoop.fmu"), str(tmp_path))), "RepetitiveLoop",
+                   initialise)
+    try:
+        rows = loop.run(0, 100)
+    finally:
+        loop.fmu.freeInstance()
+    system = with_fmu_dir(BY_NAME["RepetitiveLoop"].system(), native_dir)
+    changed = {"plant": {"m1": 3.0, "limit_enabled": True}, "ctrl": {"c2": 800.0, "N": 500}}
+    for name, parameters in changed.items():
+        system = system.replace(name, Component(system.components[name].fmu,
+                                                {**system.components[name].parameters, **parameters}))
+    master = simulate(system, 1.0)
+    default = simulate(with_fmu_dir(BY_NAME["RepetitiveLoop"].system(), native_dir), 1.0)
+    names = [v.name for v in loop.description.modelVariables if v.causality == "output"]
+    for column, output in enumerate(names):
+        source = BY_NAME["RepetitiveLoop"].outputs[output]
+        np.testing.assert_allclose(rows[:, column], master[source][10::10], rtol=0, atol=TOLERANCE, err_msg=output)
+    assert float(np.max(np.abs(rows[:, names.index("x1")] - default["plant.x1"][10::10]))) > 1e-3
 
 
 def _payload_start(state: bytes) -> int:
