@@ -64,8 +64,8 @@ static int in_range(const Variable *v, double x)
     return 1;
 }
 
-/* The links in evaluation order, then the loop's outputs read. */
-static int propagate(Loop *loop)
+/* The links in evaluation order. */
+static int pass_links(Loop *loop)
 {
     size_t i;
     for (i = 0; i < LOOP_N_LINKS; i++) {
@@ -85,6 +85,12 @@ static int propagate(Loop *loop)
         if (result <= 0)
             return result;
     }
+    return 1;
+}
+
+static int read_outputs(Loop *loop)
+{
+    size_t i;
     for (i = 0; i < LOOP_N_OUTPUTS; i++) {
         const LoopOutput *output = &LOOP_OUTPUTS[i];
         int result = model_of((size_t)output->component)->get_real(loop->components[output->component],
@@ -93,6 +99,14 @@ static int propagate(Loop *loop)
             return result;
     }
     return 1;
+}
+
+/* closed_loop.py's _propagate: the links, then the loop's outputs read. Between the internal
+ * steps of one doStep no host can read the outputs, so those propagations pass the links only. */
+static int propagate(Loop *loop)
+{
+    int result = pass_links(loop);
+    return result > 0 ? read_outputs(loop) : result;
 }
 
 static int set_parameter(Loop *loop, const LoopParameter *parameter)
@@ -319,7 +333,7 @@ int model_do_step(void *model, double time, double h)
     for (k = 0.0; k < steps; k++) {
         double t = loop->start_time + (first + k) * internal;
         int result;
-        if (k > 0.0 && (result = propagate(loop)) <= 0)
+        if (k > 0.0 && (result = pass_links(loop)) <= 0)
             return result;
         for (i = 0; i < LOOP_N_COMPONENTS; i++) {
             if ((result = model_of(i)->do_step(loop->components[i], t, internal)) <= 0) {
@@ -453,11 +467,7 @@ int model_load_state(void *model, const unsigned char *data, size_t size)
             model_of(i)->load_state(loop->components[i], backups[i].data, backups[i].size);
     } else {
         loop->start_time = start_time;
-        for (i = 0; i < LOOP_N_OUTPUTS && result > 0; i++) {
-            const LoopOutput *output = &LOOP_OUTPUTS[i];
-            result = model_of((size_t)output->component)->get_real(loop->components[output->component],
-                                                                   &output->component_vr, 1, &loop->outputs[i]);
-        }
+        result = read_outputs(loop);
     }
     for (i = 0; i < LOOP_N_COMPONENTS; i++)
         free(backups[i].data);
