@@ -14,12 +14,21 @@ Rows, each against its target:
   5. paper 002's SQP tuning (``ccc_tuning.tune``): wall time (under 10 s) and evaluations
   6. peak RSS of a long run of paper 000's loop vs a 100x shorter one, each in a fresh process
      (flat: at most 1.1x, when a fixed subset is recorded to disk)
+  7. the native flavour (``cosim.fmu_folder.set_flavour("native")``, fmus/native/): each paper's
+     loop of native single FMUs through our master vs the numpy loop (not slower), and the
+     paper's native loop FMU at a 10 ms communication step, driven by our master (a System of
+     that one FMU) and by fmpy's simulate_fmu, vs the numpy loop over the same steps (10x faster)
+  8. what a master's FMU call costs: the ctypes floor (an fmi2GetReal of no values, the layer's
+     state check only, with the master's prebuilt ctypes arguments) and our master's stepping
+     time per fmi2 call over paper 000's loop of native FMUs, with its own Python share
 Times are the best of ``--repeat`` runs (the FMU and numpy loops run in turn, so both see the same
 load), except the sweeps and the tuning (one run each).
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
+import math
 import os
 import platform
 import subprocess
@@ -28,6 +37,7 @@ import tempfile
 import time
 from dataclasses import asdict
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 from scipy.linalg import expm
@@ -39,7 +49,7 @@ sys.path.insert(0, str(ROOT / "models"))  # the shaped input's design, packed in
 
 from shaped_input import shaped_input  # noqa: E402
 
-from cosim import sweep  # noqa: E402
+from cosim import fmu_folder, master, sweep  # noqa: E402
 from cosim.design import pid  # noqa: E402
 from cosim.design.ccc import GAIN_SETS  # noqa: E402
 from cosim.design.ccc_tuning import tune  # noqa: E402
@@ -50,9 +60,11 @@ from cosim.loops.shaped_pid import BENCHMARK_REFERENCE, pid_gains, shaped_pid_lo
 from cosim.master import simulate  # noqa: E402
 from cosim.loops.two_mass_numpy import repetitive_loop  # noqa: E402
 from cosim.loops.contour_numpy import ccc_polygon_loop  # noqa: E402
+from cosim.loop_fmus import LOOPS  # noqa: E402
 from cosim.system import Component, System  # noqa: E402
 
 STEP_S = 1e-3
+LOOP_STEP_S = 1e-2  # the loop FMUs' communication step: ten internal steps per call
 SINGLE_FMU_STOP_S = 20.0
 RC_STOP_S = 20.0
 MEMORY_CODE = """
@@ -119,34 +131,41 @@ def single_fmu(repeat: int) -> list[tuple]:
                                      "every output at every step, FMU extracted beforehand")]
 
 
-def paper_loops(repeat: int) -> list[tuple]:
-    design = pid.benchmark_design()
-    gains = pid_gains(design)
+def _paper_runs(whole_loop_steps: int = 1) -> tuple:
+    """Paper 001's PID gains and shaped profile, and the steps of each paper's run (001, 002, 000),
+    each rounded down to a multiple of ``whole_loop_steps``."""
+    gains = pid_gains(pid.benchmark_design())
     reference = BENCHMARK_REFERENCE
     profile = shaped_input(reference["omega_0"], reference["gamma"], reference["n"],
                            reference["x_f"], reference["F_peak"], reference["mass"])
-    pid_steps = int(round((profile.move_time + WINDOW_S) / STEP_S))
-    ccc_steps = int(round(path_duration("polygon") / STEP_S))
-    rc_steps = int(round(RC_STOP_S / STEP_S))
-    loops = {
-        "000 repetitive, 20 s": (two_mass_loop("rc"), rc_steps,
-                                 lambda: repetitive_loop(rc_steps)[:1], ["plant.x1"]),
-        f"001 shaped PID, {pid_steps * STEP_S:.1f} s": (
-            shaped_pid_loop(gains, pid.BENCHMARK), pid_steps,
-            lambda: shaped_pid_numpy(pid_steps, profile, gains, pid.BENCHMARK),
-            ["plant.x1", "plant.x2"]),
-        f"002 CCC circle, {ccc_steps * STEP_S:.2f} s": (
-            ccc_loop(asdict(GAIN_SETS["paper_optimal"]), path="polygon"), ccc_steps,
-            lambda: ccc_polygon_loop(ccc_steps), ["x.p", "y.p"]),
+    steps = [int(round(duration / STEP_S)) // whole_loop_steps * whole_loop_steps
+             for duration in (profile.move_time + WINDOW_S, path_duration("polygon"), RC_STOP_S)]
+    return gains, profile, *steps
+
+
+def _paper_loop_runs(gains: dict, profile, pid_steps: int, ccc_steps: int, rc_steps: int) -> dict:
+    """label -> (System in the flavour in use, steps, numpy run of n steps, recorded names, loop FMU)."""
+    return {
+        "000 repetitive": (two_mass_loop("rc"), rc_steps, lambda n: repetitive_loop(n)[:1], ["plant.x1"],
+                           "RepetitiveLoop"),
+        "001 shaped PID": (shaped_pid_loop(gains, pid.BENCHMARK), pid_steps,
+                           lambda n: shaped_pid_numpy(n, profile, gains, pid.BENCHMARK),
+                           ["plant.x1", "plant.x2"], "ShapedPIDLoop"),
+        "002 CCC circle": (ccc_loop(asdict(GAIN_SETS["paper_optimal"]), path="polygon"), ccc_steps,
+                           ccc_polygon_loop, ["x.p", "y.p"], "ContourLoop"),
     }
+
+
+def paper_loops(repeat: int) -> list[tuple]:
+    loops = _paper_loop_runs(*_paper_runs())
     rows = []
-    for label, (system, steps, numpy_run, names) in loops.items():
+    for label, (system, steps, numpy_run, names, _) in loops.items():
+        label = f"{label}, {steps * STEP_S:g} s"
         # the FMU loop records what the numpy loop returns; every output costs a read per step
         cosim_s, result, numpy_s, signals = best_of_alternating(
-            repeat, lambda: simulate(system, steps * STEP_S, record=names), numpy_run)
+            repeat, lambda: simulate(system, steps * STEP_S, record=names), lambda: numpy_run(steps))
         every_s, _ = best_of(repeat, lambda: simulate(system, steps * STEP_S))
-        difference = max(float(np.max(np.abs(result[name] - signal)))
-                         for name, signal in zip(names, signals, strict=True))
+        difference = _largest_difference(result, names, signals)
         rows.append((f"FMU loop / numpy loop, {label}", cosim_s / numpy_s, "<= 5",
                      cosim_s / numpy_s <= 5.0,
                      f"FMU {cosim_s:.3f} s, numpy {numpy_s:.3f} s, both returning {', '.join(names)}; "
@@ -160,6 +179,105 @@ def paper_loops(repeat: int) -> list[tuple]:
                      f"stepping {measured['real_s']:.3f} s; the master alone, every FMU call a "
                      f"no-op, {measured['master_alone_s']:.3f} s; with per-call timers instead "
                      f"(their own cost billed to the master) {100 * measured['timed_share']:.0f} %"))
+    return rows
+
+
+def _largest_difference(result, names, signals, every: int = 1) -> float:
+    """The largest |recorded - numpy| over the names, the numpy signals taken every ``every``-th."""
+    return max(float(np.max(np.abs(result[name] - signal[::every]))) for name, signal in zip(names, signals, strict=True))
+
+
+def _calls_per_run(run) -> int:
+    """How many FMU calls (get, set, doStep) the master's stepping loop makes in run()."""
+    count = [0]
+    real_hot_call = master.Instance.hot_call
+
+    def counting(instance, name):
+        function = real_hot_call(instance, name)
+
+        def call(*arguments):
+            count[0] += 1
+            return function(*arguments)
+        return call
+
+    with mock.patch.object(master.Instance, "hot_call", counting):
+        run()
+    return count[0]
+
+
+def _ctypes_floor(calls: int = 200_000) -> float:
+    """Seconds per fmi2GetReal of no values on a native FMU, called as the master calls it."""
+    instance = master.Instance("floor", fmu("TwoMassPlant"))
+    try:
+        instance.instantiate()
+        instance.initialize(0.0, 1.0)
+        function = instance.hot_call("fmi2GetReal")
+        arguments = (ctypes.c_void_p(instance.component), (ctypes.c_uint * 1)(0), ctypes.c_size_t(0),
+                     (ctypes.c_double * 1)())
+        best = math.inf
+        for _ in range(3):
+            started = time.perf_counter()
+            for _ in range(calls):
+                function(*arguments)
+            best = min(best, (time.perf_counter() - started) / calls)
+        return best
+    finally:
+        instance.close()
+
+
+def native_flavour(repeat: int) -> list[tuple]:
+    from fmpy import extract, simulate_fmu
+
+    flavour = fmu_folder.flavour()
+    fmu_folder.set_flavour("native")
+    try:
+        # every run a whole number of the loop FMUs' 10 ms steps
+        loops = _paper_loop_runs(*_paper_runs(round(LOOP_STEP_S / STEP_S)))
+        floor = _ctypes_floor()
+        loop_fmus = {label: fmu(entry[4]) for label, entry in loops.items()}
+    finally:
+        fmu_folder.set_flavour(flavour)
+    rows = []
+    for paper, (system, steps, numpy_run, names, loop_name) in loops.items():
+        label = f"{paper}, {steps * STEP_S:g} s"
+        singles_s, result, numpy_s, signals = best_of_alternating(
+            repeat, lambda: simulate(system, steps * STEP_S, record=names), lambda: numpy_run(steps))
+        rows.append((f"native single FMUs through our master / numpy loop, {label}", singles_s / numpy_s, "<= 1",
+                     singles_s <= numpy_s,
+                     f"master {singles_s:.3f} s, numpy {numpy_s:.3f} s; max |difference| "
+                     f"{_largest_difference(result, names, signals):.2g}"))
+        exposed = {source: output for output, source in
+                   next(loop for loop in LOOPS if loop.name == loop_name).outputs.items()}
+        loop_system = System({"loop": Component(loop_fmus[paper], {})}, [], step=LOOP_STEP_S)
+        by_master_s, by_master, numpy_s, signals = best_of_alternating(
+            repeat, lambda: simulate(loop_system, steps * STEP_S, record=[f"loop.{exposed[n]}" for n in names]),
+            lambda: numpy_run(steps))
+        recorded = [f"loop.{exposed[name]}" for name in names]
+        difference = _largest_difference(by_master, recorded, signals, every=round(LOOP_STEP_S / STEP_S))
+        rows.append((f"numpy loop / native loop FMU at 10 ms through our master, {label}", numpy_s / by_master_s,
+                     ">= 10", numpy_s >= 10 * by_master_s,
+                     f"loop FMU {by_master_s * 1e3:.1f} ms (its initialisation included), numpy {numpy_s:.3f} s; "
+                     f"max |difference| every 10 ms {difference:.2g}"))
+        unzipped = extract(str(loop_fmus[paper]), tempfile.mkdtemp(prefix="bench_loop_"))
+        by_fmpy_s, _, numpy_s, _ = best_of_alternating(
+            repeat, lambda: simulate_fmu(unzipped, stop_time=steps * STEP_S, step_size=LOOP_STEP_S,
+                                         output_interval=LOOP_STEP_S, fmi_type="CoSimulation"),
+            lambda: numpy_run(steps))
+        rows.append((f"numpy loop / native loop FMU at 10 ms through fmpy simulate_fmu, {label}",
+                     numpy_s / by_fmpy_s, ">= 10", numpy_s >= 10 * by_fmpy_s,
+                     f"fmpy {by_fmpy_s * 1e3:.1f} ms (recording every output, FMU extracted beforehand), "
+                     f"numpy {numpy_s:.3f} s"))
+    system, steps, _, names, _ = loops["000 repetitive"]
+    calls = _calls_per_run(lambda: simulate(system, steps * STEP_S, record=names))
+    measured = master_share(lambda timing: simulate(system, steps * STEP_S, record=names, timing=timing), repeat)
+    rows.append(("ctypes floor: fmi2GetReal of no values on a native FMU, as the master calls it (us)",
+                 floor * 1e6, "-", None, "ctypes.PyDLL, the master's prebuilt ctypes arguments; the FMU does "
+                                         "only its state check"))
+    rows.append(("our master, stepping time per fmi2 call, 000 repetitive on native single FMUs (us)",
+                 measured["real_s"] / calls * 1e6, "-", None,
+                 f"{calls} calls in {measured['real_s']:.3f} s; the master alone (every FMU call a Python no-op) "
+                 f"{measured['master_alone_s'] / calls * 1e6:.2f} us per call, the ctypes floor "
+                 f"{floor * 1e6:.2f} us, the rest the FMUs' own work"))
     return rows
 
 
@@ -220,7 +338,7 @@ def main() -> None:
     args = parser.parse_args()
     load_before = os.getloadavg()
     rows = single_fmu(args.repeat) + paper_loops(args.repeat) + sweeps(args.sweep_samples)
-    rows += tuning() + memory(args.memory_steps)
+    rows += tuning() + memory(args.memory_steps) + native_flavour(args.repeat)
     load_after = os.getloadavg()
     print(f"servo-fmu benchmarks, {time.strftime('%Y-%m-%d %H:%M')}, {machine()}")
     print(f"load average (1, 5, 15 min) before: {', '.join(f'{x:.2f}' for x in load_before)}; "
@@ -230,7 +348,8 @@ def main() -> None:
     print("| benchmark | measured | target | verdict | how |")
     print("|---|---|---|---|---|")
     for name, value, target, met, note in rows:
-        print(f"| {name} | {value:.3g} | {target} | {'met' if met else 'NOT met'} | {note} |")
+        verdict = "-" if met is None else "met" if met else "NOT met"
+        print(f"| {name} | {value:.3g} | {target} | {verdict} | {note} |")
 
 
 if __name__ == "__main__":
