@@ -134,68 +134,84 @@ def build(force: bool = False) -> list[Path]:
     return fmus
 
 
-def build_native(force: bool = False) -> list[Path]:
-    """The native FMU of every model with a C twin beside it (models/<model>.c), in fmus/native/:
-    linux64, and win64 where Debian's mingw-w64 cross compiler is installed."""
+def _rebuilt(record: Path, key: str, target: Path, inputs: list[Path], platforms: tuple[str, ...], make,
+             force: bool) -> Path:
+    """target, made again by ``make()`` and validated with fmpy when the hash of build.py, the
+    platforms and ``inputs`` differs from the one ``record`` holds for ``key``."""
+    hashes = json.loads(record.read_text()) if record.exists() else {}
+    digest = hashlib.sha256(" ".join(platforms).encode())
+    for path in [Path(__file__), *inputs]:
+        if path.is_file():
+            digest.update(path.name.encode() + path.read_bytes())
+    if force or not target.exists() or hashes.get(key) != digest.hexdigest():
+        print(f"building {target.relative_to(ROOT)}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        make()
+        problems = _validate(target)
+        if problems:
+            target.unlink()
+            raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
+        hashes[key] = digest.hexdigest()
+        record.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
+    return target
+
+
+def _native_platforms(fmi3: bool = False) -> tuple[str, ...]:
+    """linux64, and win64 where Debian's mingw-w64 cross compiler is installed (FMI 3.0 names)."""
     from fmi_export import native
 
-    platforms = ("linux64", "win64") if native.windows_compiler() else ("linux64",)
+    names = ("x86_64-linux", "x86_64-windows") if fmi3 else ("linux64", "win64")
+    return names if native.windows_compiler() else names[:1]
+
+
+def build_native(force: bool = False) -> list[Path]:
+    """The native FMU of every model with a C twin beside it (models/<model>.c), in fmus/native/."""
+    from fmi_export import native
+
+    platforms = _native_platforms()
     if len(platforms) == 1:
         print(f"build.py: no {native.WINDOWS_COMPILER}: the native FMUs get linux64 binaries only "
               "(apt-get install mingw-w64 for win64)")
-    NATIVE_FMUS.mkdir(parents=True, exist_ok=True)
-    hashes = json.loads(NATIVE_HASHES.read_text()) if NATIVE_HASHES.exists() else {}
+    layer = sorted((ROOT / "fmi_export").glob("*"))
     fmus = []
     for script in model_scripts():
         twin = script.with_suffix(".c")
-        if not twin.exists():
-            continue
-        name = model_class_name(script)
-        python_fmu, target = FMUS / f"{name}.fmu", NATIVE_FMUS / f"{name}.fmu"
-        digest = hashlib.sha256(" ".join(platforms).encode())
-        for path in [Path(__file__), python_fmu, *native.model_sources(twin), *sorted((ROOT / "fmi_export").glob("*"))]:
-            if path.is_file():
-                digest.update(path.name.encode() + path.read_bytes())
-        if force or not target.exists() or hashes.get(name) != digest.hexdigest():
-            print(f"building {target.relative_to(ROOT)}")
-            native.build_native_fmu(python_fmu, twin, target, platforms)
-            problems = _validate(target)
-            if problems:
-                target.unlink()
-                raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
-            hashes[name] = digest.hexdigest()
-            NATIVE_HASHES.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
-        fmus.append(target)
+        if twin.exists():
+            name = model_class_name(script)
+            python_fmu, target = FMUS / f"{name}.fmu", NATIVE_FMUS / f"{name}.fmu"
+            fmus.append(_rebuilt(NATIVE_HASHES, name, target, [python_fmu, *native.model_sources(twin), *layer],
+                                 platforms, lambda: native.build_native_fmu(python_fmu, twin, target, platforms),
+                                 force))
     return fmus
+
+
+def build_native_loops(force: bool = False) -> list[Path]:
+    """The papers' closed loops as native FMUs (fmus/native/<Loop>.fmu), each from its Python loop
+    FMU and its components' C twins."""
+    from fmi_export import native
+
+    sys.path.insert(0, str(ROOT / "pysrc"))
+    try:
+        from cosim.loop_fmus import LOOP_FMU_FILES
+    finally:
+        sys.path.remove(str(ROOT / "pysrc"))
+    platforms = _native_platforms()
+    twins = {model_class_name(s): s.with_suffix(".c") for s in model_scripts() if s.with_suffix(".c").exists()}
+    return [_rebuilt(NATIVE_HASHES, loop.stem, NATIVE_FMUS / loop.name, native.loop_inputs(loop, FMUS, twins),
+                     platforms, lambda: native.build_native_loop_fmu(loop, FMUS, twins, NATIVE_FMUS / loop.name,
+                                                                     platforms), force)
+            for loop in (FMUS / name for name in LOOP_FMU_FILES)]
 
 
 def build_fmi3(native_fmus: list[Path], force: bool = False) -> list[Path]:
-    """The FMI 3.0 archive of every native FMI 2.0 FMU, in fmus/native/fmi3/: x86_64-linux, and
-    x86_64-windows where mingw-w64 is installed. Rebuilt when the FMI 2.0 archive or fmi_export/
-    changes."""
-    from fmi_export import fmi3, native
+    """The FMI 3.0 archive of every native FMI 2.0 FMU, in fmus/native/fmi3/."""
+    from fmi_export import fmi3
 
-    platforms = ("x86_64-linux", "x86_64-windows") if native.windows_compiler() else ("x86_64-linux",)
-    FMI3_FMUS.mkdir(parents=True, exist_ok=True)
-    hashes = json.loads(FMI3_HASHES.read_text()) if FMI3_HASHES.exists() else {}
-    fmus = []
-    for source in native_fmus:
-        target = FMI3_FMUS / source.name
-        digest = hashlib.sha256(" ".join(platforms).encode())
-        for path in [Path(__file__), source, *sorted((ROOT / "fmi_export").glob("*"))]:
-            if path.is_file():
-                digest.update(path.name.encode() + path.read_bytes())
-        if force or not target.exists() or hashes.get(source.stem) != digest.hexdigest():
-            print(f"building {target.relative_to(ROOT)}")
-            fmi3.build_fmi3_fmu(source, target, platforms)
-            problems = _validate(target)
-            if problems:
-                target.unlink()
-                raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
-            hashes[source.stem] = digest.hexdigest()
-            FMI3_HASHES.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
-        fmus.append(target)
-    return fmus
+    platforms = _native_platforms(fmi3=True)
+    layer = sorted((ROOT / "fmi_export").glob("*"))
+    return [_rebuilt(FMI3_HASHES, source.stem, FMI3_FMUS / source.name, [source, *layer], platforms,
+                     lambda: fmi3.build_fmi3_fmu(source, FMI3_FMUS / source.name, platforms), force)
+            for source in native_fmus]
 
 
 def _validate(fmu: Path) -> list[str]:
@@ -220,6 +236,7 @@ def main() -> None:
     args = parser.parse_args()
     fmus = build(force=args.force) + build_loops()
     native = build_native(force=args.force)  # from the Python FMUs' modelDescriptions
+    native += build_native_loops(force=args.force)  # from the Python loop FMUs
     print(f"{len(native)} native FMUs up to date in {NATIVE_FMUS.relative_to(ROOT)}/")
     fmi3 = build_fmi3(native, force=args.force)
     print(f"{len(fmi3)} FMI 3.0 native FMUs up to date in {FMI3_FMUS.relative_to(ROOT)}/")

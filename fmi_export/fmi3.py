@@ -181,6 +181,7 @@ def build_fmi3_fmu(fmi2_fmu: Path, output: Path, platforms: tuple[str, ...]) -> 
         sources_dir = Path(work) / "sources"
         sources_dir.mkdir()
         for name, content in sources.items():
+            (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)  # a loop's components have folders
             (sources_dir / name).write_bytes(content)
         binaries = {platform: native.compile_binary(PLATFORMS[platform], sources_dir, identifier, Path(work))
                     for platform in platforms}
