@@ -88,7 +88,8 @@ def test_each_native_loop_fmu_is_valid_and_declares_the_python_loop_fmus_variabl
     assert {n for n in names if n.startswith("binaries/")} == {f"binaries/{p}/{name}{s}" for p, s in platforms.items()}
     listed = ours.buildConfigurations[0].sourceFileSets[0].sourceFiles
     models = {Path(c.fmu).stem for c in BY_NAME[name].system().components.values()}
-    assert set(listed) == {"fmi2_layer.c", "closed_loop.c", "native_math.c", *(f"component_{m}.c" for m in models),
+    assert set(listed) == {"fmi2_layer.c", "layer_core.c", "closed_loop.c", "native_math.c",
+                           *(f"component_{m}.c" for m in models),
                            *(["pid_law.c"] if models & {"PIDController", "CrossCoupledController"} else [])}
     assert all(f"sources/{f}" in names for f in listed)
     assert not any(n.startswith("resources/") for n in names)
@@ -206,7 +207,7 @@ def test_parameters_set_in_initialisation_mode_reach_the_components(native_dir, 
 
 
 def _payload_start(state: bytes) -> int:
-    """Where the loop's payload begins in a serialised state (fmi2_layer.c's header: format mark,
+    """Where the loop's payload begins in a serialised state (the layer's header: format mark,
     version, model identifier and GUID with their lengths, machine state, time, payload size)."""
     at = 16
     for _ in range(2):
