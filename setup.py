@@ -41,12 +41,12 @@ class BuildPyWithFmus(build_py):
         target = Path(self.build_lib) / "cosim" / "fmus"
         shutil.rmtree(target, ignore_errors=True)  # no FMU left over from an earlier build
         target.mkdir(parents=True)
-        for fmu in sorted(FMUS.glob("*.fmu")):
-            shutil.copy2(fmu, target / fmu.name)
-        if (FMUS / "native").is_dir():  # the C twins, for --flavour native
-            (target / "native").mkdir()
-            for fmu in sorted((FMUS / "native").glob("*.fmu")):
-                shutil.copy2(fmu, target / "native" / fmu.name)
+        # the Python FMUs, their native twins (native/, for --flavour native) and the FMI 3.0
+        # archives of those (native/fmi3/)
+        for fmu in sorted(FMUS.rglob("*.fmu")):
+            copy = target / fmu.relative_to(FMUS)
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(fmu, copy)
 
 
 class FmuDistribution(Distribution):
