@@ -58,8 +58,11 @@ def wheel_venv(wheel, tmp_path_factory) -> Path:
 
 def test_the_wheel_carries_every_fmu_and_cosim_finds_them_anywhere(fmu_dir, wheel, wheel_venv, tmp_path):
     with zipfile.ZipFile(wheel) as archive:
-        packed = {Path(name).name for name in archive.namelist() if name.startswith("cosim/fmus/")}
-    assert packed == {fmu.name for fmu in fmu_dir.glob("*.fmu")} and "TwoMassPlant.fmu" in packed
+        packed = {name[len("cosim/fmus/"):] for name in archive.namelist()
+                  if name.startswith("cosim/fmus/") and name.endswith(".fmu")}
+    # the Python FMUs, the native twins and their FMI 3.0 archives, each in its folder
+    assert packed == {fmu.relative_to(fmu_dir).as_posix() for fmu in fmu_dir.rglob("*.fmu")}
+    assert {"TwoMassPlant.fmu", "native/TwoMassPlant.fmu", "native/fmi3/TwoMassPlant.fmu"} <= packed
     assert wheel.name == f"servo_fmu-{__version__}-cp{sys.version_info.major}{sys.version_info.minor}-" \
                          f"cp{sys.version_info.major}{sys.version_info.minor}-{wheel.name.split('-')[-1]}"
     assert not wheel.name.endswith("-none-any.whl")  # the FMUs hold a compiled library
