@@ -237,8 +237,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     Instance *inst = c;
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
     REQUIRE(inst, "fmi2GetDirectionalDerivative", GETTABLE);
-    return (fmi2Status)layer_fail(inst, fmi2Error,
-                                  "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative is false)");
+    return (fmi2Status)layer_fail(
+        inst, fmi2Error, "fmi2GetDirectionalDerivative is not supported (providesDirectionalDerivative is false)");
 }
 
 /* ------------------------------------------------------------------------ */

@@ -3,17 +3,18 @@
  * (layer_core.c) and one model back end (fmu_layer.h), for the native models. It fixes what is FMI
  * 3.0's own:
  *
- *   - the Co-Simulation state machine of FMI 3.0 (sections 2.3 and 4.2.1) without the optional
- *     modes: Instantiated, Initialization Mode, Step Mode, Terminated. A function called outside
- *     the states the standard allows returns fmi3Error naming the function and the state; any
- *     fmi3Error leaves the instance in Terminated (section 2.3.1: only getting values, the FMU
- *     state functions, fmi3Reset and fmi3FreeInstance are left), any fmi3Fatal leaves only
- *     fmi3FreeInstance;
+ *   - the Co-Simulation state machine of FMI 3.0 (its common states and "State Machine for
+ *     Co-Simulation") without the optional modes: Instantiated, Initialization Mode, Step Mode,
+ *     Terminated. A function called outside the states the standard allows returns fmi3Error naming
+ *     the function and the state; any fmi3Error leaves the instance in Terminated ("Super State: FMU
+ *     State Settable": getting values, the FMU state functions, fmi3Reset and fmi3FreeInstance are
+ *     left), any fmi3Fatal leaves only fmi3FreeInstance; in Instantiated, fmi3Get reads the start
+ *     values of inputs and parameters, as the table of that state has it;
  *   - fmi3InstantiateCoSimulation checks the instantiation token and refuses what the FMU cannot
  *     honour (Event Mode, intermediate variables); the Model Exchange and Scheduled Execution
  *     instantiations return NULL with a logged error;
  *   - fmi3EnterInitializationMode takes the experiment (start and stop time), and fmi3DoStep refuses
- *     a step past the stop time, as section 2.3.2 asks;
+ *     a step past the stop time, as fmi3EnterInitializationMode's description asks;
  *   - the logger's message is plain text ('#' doubled: FMI 3.0 reads #<valueReference>#), and with
  *     loggingOn = fmi3False or a category switched off nothing reaches the host, errors included;
  *   - every other function of the standard is present and returns fmi3Error naming itself.
@@ -31,7 +32,8 @@
 
 #define STEP_MODE STATE_STEP_COMPLETE
 #define ANY_LIVE (STATE_INSTANTIATED | STATE_INITIALIZATION_MODE | STEP_MODE | STATE_TERMINATED)
-#define GETTABLE (STATE_INITIALIZATION_MODE | STEP_MODE | STATE_TERMINATED)
+/* Instantiated too: the standard's table of that state reads start values with fmi3Get */
+#define GETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION_MODE | STEP_MODE | STATE_TERMINATED)
 #define SETTABLE (STATE_INSTANTIATED | STATE_INITIALIZATION_MODE | STEP_MODE)
 
 #define REQUIRE(inst, function, states)                                  \
@@ -87,8 +89,9 @@ static fmi3Status unsupported(fmi3Instance instance, const char *function, const
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
 /* NULL, after logging why, for an interface type the FMU does not have. */
-static fmi3Instance refuse_interface(fmi3String instanceName, fmi3Boolean loggingOn, fmi3InstanceEnvironment environment,
-                                     fmi3LogMessageCallback logMessage, const char *function)
+static fmi3Instance refuse_interface(fmi3String instanceName, fmi3Boolean loggingOn,
+                                     fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage,
+                                     const char *function)
 {
     Instance *inst = layer_new_instance(&FMI3, instanceName, (void (*)(void))logMessage, environment, loggingOn);
     if (inst == NULL) return NULL;
@@ -164,7 +167,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
     REQUIRE(inst, "fmi3SetDebugLogging", ANY_LIVE);
     if (nCategories > 0 && categories == NULL)
         return (fmi3Status)layer_fail(inst, fmi3Error, "fmi3SetDebugLogging: NULL categories");
-    /* Section 2.3.1: no categories switch all of them; named ones switch just those, on or off. */
+    /* as the standard has it: no categories switch all of them; named ones switch just those */
     unsigned int named = nCategories == 0 ? ALL_CATEGORIES : 0;
     for (size_t i = 0; i < nCategories; i++) {
         unsigned int bit = categories[i] ? layer_category_bit(categories[i]) : 0;
@@ -223,13 +226,21 @@ static int check_count(Instance *inst, const char *function, size_t nvr, size_t 
     return 0;
 }
 
+/* What a getter may read in its state: in Instantiated only start values. */
+static int check_readable(Instance *inst, const char *function, const fmi3ValueReference vr[], size_t nvr,
+                          size_t n_values)
+{
+    return check_count(inst, function, nvr, n_values)
+           && (inst->state != STATE_INSTANTIATED || layer_check_start_values(inst, function, vr, nvr));
+}
+
 #define GETTER(function, ctype, var_type)                                                                  \
     fmi3Status function(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, ctype values[], \
                         size_t nValues)                                                                    \
     {                                                                                                      \
         Instance *inst = instance;                                                                         \
         REQUIRE(inst, #function, GETTABLE);                                                                \
-        if (!check_count(inst, #function, nvr, nValues)) return fmi3Error;                                \
+        if (!check_readable(inst, #function, vr, nvr, nValues)) return fmi3Error;                         \
         return (fmi3Status)layer_get_values(inst, #function, var_type, vr, nvr, values);                   \
     }
 
@@ -256,7 +267,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 {
     Instance *inst = instance;
     REQUIRE(inst, "fmi3GetBoolean", GETTABLE);
-    if (!check_count(inst, "fmi3GetBoolean", nvr, nValues)) return fmi3Error;
+    if (!check_readable(inst, "fmi3GetBoolean", vr, nvr, nValues)) return fmi3Error;
     int *ints = malloc((nvr ? nvr : 1) * sizeof *ints);
     if (ints == NULL) return (fmi3Status)layer_fail(inst, fmi3Error, "fmi3GetBoolean: out of memory");
     int status = layer_get_values(inst, "fmi3GetBoolean", VAR_BOOLEAN, vr, nvr, values != NULL ? ints : NULL);

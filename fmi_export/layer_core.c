@@ -180,7 +180,8 @@ static int check_references(Instance *inst, const char *function, const unsigned
 }
 
 /* What may be set in which state: inputs and parameters, fixed parameters only before the end of
- * initialisation (FMI 2.0 section 4.2.4, FMI 3.0 sections 2.3.2-2.3.3 and 4.2.1). */
+ * initialisation (FMI 2.0 section 4.2.4; FMI 3.0, states Instantiated, Initialization Mode and Step
+ * Mode). */
 static int check_settable(Instance *inst, const char *function, const unsigned int vr[], size_t nvr)
 {
     for (size_t i = 0; i < nvr; i++) {
@@ -311,6 +312,20 @@ int layer_get_values(Instance *inst, const char *function, VariableType type, co
     }
 }
 
+int layer_check_start_values(Instance *inst, const char *function, const unsigned int vr[], size_t nvr)
+{
+    for (size_t i = 0; vr != NULL && i < nvr; i++) {
+        const Variable *v = variable_of(vr[i]);
+        if (v != NULL && v->causality != CAUSALITY_INPUT && v->causality != CAUSALITY_PARAMETER) {
+            layer_fail(inst, LAYER_ERROR, "%s: %s has no start value to read in state %s; it is calculated from "
+                       "initialisation on (inputs and parameters can be read before)", function, v->name,
+                       layer_state_name(inst));
+            return 0;
+        }
+    }
+    return 1; /* unknown references are check_references' to report */
+}
+
 int layer_set_values(Instance *inst, const char *function, VariableType type, const unsigned int vr[], size_t nvr,
                      const void *values)
 {
@@ -383,8 +398,10 @@ int layer_do_step(Instance *inst, const char *function, double current_communica
                           "(the end of the last step, or the time of the state set last)", function,
                           current_communication_point, inst->time);
     double end = current_communication_point + step_size;
-    if (!isfinite(end)) return layer_fail(inst, LAYER_ERROR, "%s: the step ends at a time that is not finite", function);
-    if (inst->flavour->refuses_steps_past_stop_time && inst->stop_time_defined && end > inst->stop_time + time_tolerance(inst->stop_time))
+    if (!isfinite(end))
+        return layer_fail(inst, LAYER_ERROR, "%s: the step ends at a time that is not finite", function);
+    if (inst->flavour->refuses_steps_past_stop_time && inst->stop_time_defined
+        && end > inst->stop_time + time_tolerance(inst->stop_time))
         return layer_fail(inst, LAYER_ERROR, "%s: the step would end at %.17g s, past the stopTime %.17g s the host "
                           "announced", function, end, inst->stop_time);
     int result = model_do_step(inst->model, current_communication_point, step_size);

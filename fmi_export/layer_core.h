@@ -105,6 +105,9 @@ int layer_get_values(Instance *inst, const char *function, VariableType type, co
                      void *values);
 int layer_set_values(Instance *inst, const char *function, VariableType type, const unsigned int vr[], size_t nvr,
                      const void *values);
+/* 1 when every variable named has a start value a host may read before initialisation (inputs and
+ * parameters; the rest is calculated), else an error naming the first that has none. */
+int layer_check_start_values(Instance *inst, const char *function, const unsigned int vr[], size_t nvr);
 
 /* FMU states */
 int layer_get_fmu_state(Instance *inst, const char *function, void **fmu_state);

@@ -188,9 +188,15 @@ def test_a_saved_and_serialised_state_reproduces_a_run(fmi3_dir, tmp_path):
 def test_misuse_returns_fmi3_error_with_the_layers_messages(fmu_dir, fmi3_dir, tmp_path):
     host = Host(fmi3_dir, tmp_path / "plant")
     slave, vr = host.slave, host.vr
+    # Instantiated: start values can be read (the standard's table of that state), nothing else
+    assert slave.getFloat64([vr["m1"], vr["u"]]) == [2.5, 0.0]
+    assert host.refused(slave.getFloat64, [vr["x1"]]) == (
+        "fmi3GetFloat64: x1 has no start value to read in state Instantiated; it is calculated from initialisation "
+        "on (inputs and parameters can be read before)")
+    slave.reset()
     assert host.refused(slave.doStep, 0.0, 1e-3) == \
         "fmi3DoStep is not allowed in state Instantiated (allowed in: Step Mode)"
-    # an error leaves the instance Terminated (FMI 3.0 section 2.3.1): values readable, no step
+    # an error leaves the instance Terminated (FMI 3.0, "Super State: FMU State Settable"): values readable, no step
     assert slave.getFloat64([vr["x1"]]) == [0.0]
     assert host.refused(slave.doStep, 0.0, 1e-3) == "fmi3DoStep is not allowed in state Terminated (allowed in: Step Mode)"
     slave.reset()
@@ -245,7 +251,7 @@ def test_what_the_fmu_cannot_honour_is_refused_at_instantiation(fmi3_dir, tmp_pa
 
 
 def test_with_logging_off_not_even_an_error_reaches_the_host(fmi3_dir, tmp_path):
-    """FMI 3.0 section 2.3.1: loggingOn = fmi3False means the log callback is never called."""
+    """FMI 3.0, fmi3InstantiateXXX: loggingOn = fmi3False means the log callback is never called."""
     quiet = Host(fmi3_dir, tmp_path / "a", logging_on=False)
     with pytest.raises(FMICallException):
         quiet.slave.doStep(0.0, 1e-3)
