@@ -10,7 +10,7 @@ of the package's one FMI layer.
   says (Terminated after an error);
 - a C host with no Python runs them;
 - slow group: every x86_64-windows binary under wine, in a C host built with mingw-w64, gives the
-  x86_64-linux outputs to 1e-12; fmpy compiles every FMU from its sources/buildDescription.xml and
+  x86_64-linux outputs to 1e-12; valgrind finds no invalid access and no leak in a run; fmpy compiles every FMU from its sources/buildDescription.xml and
   the result simulates as the shipped binary.
 """
 from __future__ import annotations
@@ -289,7 +289,7 @@ def c_hosts(tmp_path_factory):
     return hosts
 
 
-def _host_run(host, unpacked, name, platform, steps=300):
+def _host_run(host, unpacked, name, platform, steps=300, wrapper=()):
     description = read_model_description(str(unpacked))
     real = [v for v in description.modelVariables if v.type == "Float64"]
     inputs = [v.valueReference for v in real if v.causality == "input" and v.min is None]
@@ -302,7 +302,7 @@ def _host_run(host, unpacked, name, platform, steps=300):
                ",".join(map(str, inputs)) or "-", ",".join(map(str, outputs)) or "-"]
     if platform == "x86_64-windows":
         command = ["wine", *command]
-    done = subprocess.run(command, input="".join(" ".join(repr(float(u)) for u in row) + "\n" for row in rows),
+    done = subprocess.run([*wrapper, *command], input="".join(" ".join(repr(float(u)) for u in row) + "\n" for row in rows),
                           capture_output=True, text=True, timeout=300, env=dict(os.environ, WINEDEBUG="-all"))
     assert done.returncode == 0, (name, platform, done.stderr[-2000:])
     return np.array([[float(x) for x in line.split()] for line in done.stdout.splitlines()])
@@ -328,6 +328,18 @@ def test_every_x86_64_windows_binary_runs_under_wine_and_gives_the_linux_outputs
     assert linux.shape == windows.shape and linux.shape[0] == 301
     scale = np.maximum(1.0, np.max(np.abs(linux), axis=0))
     assert np.all(np.abs(windows - linux) <= 1e-12 * scale), float(np.max(np.abs(windows - linux) / scale))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", MODELS)
+def test_valgrind_finds_no_invalid_access_and_no_leak_in_a_run_of_each_fmi3_fmu(fmi3_dir, c_hosts, tmp_path, name):
+    if shutil.which("valgrind") is None:
+        pytest.fail("the valgrind test needs valgrind (apt-get install valgrind)")
+    unpacked = Path(extract(str(fmi3_dir / f"{name}.fmu"), str(tmp_path / name)))
+    outputs = _host_run(c_hosts["x86_64-linux"], unpacked, name, "x86_64-linux",
+                        wrapper=("valgrind", "-q", "--leak-check=full", "--errors-for-leak-kinds=definite,indirect",
+                                 "--error-exitcode=9"))
+    assert outputs.shape[0] == 301
 
 
 @pytest.mark.slow
