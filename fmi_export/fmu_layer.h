@@ -1,7 +1,9 @@
 /*
- * servo-fmu's FMI layer: what the layer (fmi2_layer.c) and a model back end agree on.
+ * servo-fmu's FMI layer: what the layer and a model back end agree on.
  *
- * One layer serves every FMU of the package, whichever flavour runs its model:
+ * One layer serves every FMU of the package, whichever flavour runs its model and whichever FMI
+ * version the host speaks: its core (layer_core.c) under an FMI 2.0 front (fmi2_layer.c) or an FMI
+ * 3.0 one (fmi3_layer.c, native models only), over one back end:
  *   - the Python back end (python_model.c) runs a pythonfmu model in the host's interpreter;
  *   - a native back end is a model's C twin (models/<model>.c), no Python at run time.
  *
@@ -45,8 +47,9 @@ typedef struct {
 /* The instance of the layer a back end reports to. */
 typedef struct Instance Instance;
 
-/* Log through the host's logger: status is an fmi2Status (0 OK, 1 warning, 2 discard, 3 error,
- * 4 fatal); OK messages reach the host only when debug logging is on. printf-style. */
+/* Log through the host's logger: status is an fmi2Status or fmi3Status (0 OK, 1 warning, 2 discard,
+ * 3 error, 4 fatal); OK messages (FMI 3.0: all messages) reach the host only when debug logging is on
+ * for their category. printf-style. */
 #if defined(__MINGW32__) /* C99 formats, as __USE_MINGW_ANSI_STDIO gives them */
 #define LAYER_PRINTF(format_index, first_argument) __attribute__((format(gnu_printf, format_index, first_argument)))
 #elif defined(__GNUC__)

@@ -1,7 +1,7 @@
 /*
  * The Python back end of servo-fmu's FMI layer (fmu_layer.h): runs a pythonfmu model (an Fmi2Slave
- * subclass) inside the host's Python interpreter. The layer (fmi2_layer.c) has checked every call
- * before it gets here; this file turns it into calls on the slave object.
+ * subclass) inside the host's Python interpreter. The layer (fmi2_layer.c over layer_core.c) has
+ * checked every call before it gets here; this file turns it into calls on the slave object.
  *
  * It replaces pythonfmu's libpythonfmu-export.so, whose exit handlers release a static
  * std::shared_ptr twice and so write into freed heap memory in every process that ran an FMU (see
