@@ -20,7 +20,6 @@
  */
 #include <math.h>
 #include <stdint.h>
-#include <stdio.h>
 #include <stdlib.h>
 
 #include "closed_loop.h"
@@ -76,9 +75,10 @@ static int pass_links(Loop *loop)
                                                               &value);
         if (result <= 0)
             return result;
+        /* what the input's FMU refuses from the master (and closed_loop.py's setters from the loop) */
         if (!isfinite(value) || !in_range(target, value)) {
-            layer_log(loop->instance, 3, "%s = %g from %s is %s for %s", target->name, value, link->source_name,
-                      isfinite(value) ? "out of the range" : "not finite", LOOP_COMPONENTS[link->target].name);
+            layer_log(loop->instance, 3, "%s = %g (from %s) is %s", target->name, value, link->source_name,
+                      isfinite(value) ? "out of its range" : "not finite");
             return 0;
         }
         result = model_of((size_t)link->target)->set_real(loop->components[link->target], &target->vr, 1, &value);
@@ -119,7 +119,7 @@ static int set_parameter(Loop *loop, const LoopParameter *parameter)
     case VAR_REAL: return model->set_real(component, &parameter->component_vr, 1, &value);
     case VAR_INTEGER: return model->set_integer(component, &parameter->component_vr, 1, &whole);
     case VAR_BOOLEAN: return model->set_boolean(component, &parameter->component_vr, 1, &whole);
-    default:
+    default: /* fmi_export.native.loop_info_header refuses String parameters; a hand-made header may not */
         layer_log(loop->instance, 3, "parameter value reference %u has a type loops do not carry", parameter->vr);
         return 0;
     }

@@ -259,6 +259,23 @@ def test_a_native_loop_fmu_refuses_a_step_it_cannot_take_instead_of_hanging(nati
     assert any(message in m for m in results[-1]["messages"]), results[-1]["messages"]
 
 
+def test_a_link_that_carries_a_value_the_input_refuses_fails_the_step_as_the_python_loop_does(fmu_dir, native_dir,
+                                                                                               tmp_path):
+    """C1 = 1e9 V/m makes paper 000's loop blow up: u overflows to -inf, which the plant's input
+    refuses, in the same doStep in both loop FMUs (the Python one's setter raises)."""
+    failures = {}
+    for flavour, folder in (("python", fmu_dir), ("native", native_dir)):
+        fmu = str(folder / "RepetitiveLoop.fmu")
+        unpacked = str(extract(fmu, str(tmp_path / flavour)))
+        c1_b0 = next(v.valueReference for v in read_model_description(unpacked).modelVariables if v.name == "ctrl.c1_b0")
+        calls = [["setup", 0.0], ["set_real", [c1_b0], [1e9]], ["enter"], ["exit"], *[["step", 0.0, 1e-2, True]] * 30]
+        results = run_in_subprocess({"fmu": fmu, "unpacked": unpacked, "calls": calls})
+        failures[flavour] = next((i, r["messages"]) for i, r in enumerate(results) if r["status"])
+    assert failures["native"][0] == failures["python"][0] > 4  # a step, not the set-up
+    assert "plant.u = -inf (from ctrl.u) is not finite" in failures["native"][1]
+    assert any("u = -inf is not finite" in m for m in failures["python"][1])
+
+
 def test_a_native_loop_starting_later_steps_on_its_own_grid(native_dir, tmp_path):
     """Started at t0 = 0.25 s, the loop's internal times are t0 + n h, as the master's: its run is
     the master's run from 0.25 s."""
