@@ -22,7 +22,8 @@ Rows, each against its target:
      state check only, with the master's prebuilt ctypes arguments) and our master's stepping
      time per fmi2 call over paper 000's loop of native FMUs, with its own Python share
 Times are the best of ``--repeat`` runs (the FMU and numpy loops run in turn, so both see the same
-load), except the sweeps and the tuning (one run each).
+load; 3x as many for the short runs of rows 7 and 8), except the sweeps and the tuning (one run
+each).
 """
 from __future__ import annotations
 
@@ -228,6 +229,9 @@ def _ctypes_floor(calls: int = 200_000) -> float:
 def native_flavour(repeat: int) -> list[tuple]:
     from fmpy import extract, simulate_fmu
 
+    # runs of milliseconds, which other jobs on the machine disturb most: more of them to pick from
+    repeat *= 3
+
     flavour = fmu_folder.flavour()
     fmu_folder.set_flavour("native")
     try:
@@ -254,19 +258,25 @@ def native_flavour(repeat: int) -> list[tuple]:
             lambda: numpy_run(steps))
         recorded = [f"loop.{exposed[name]}" for name in names]
         difference = _largest_difference(by_master, recorded, signals, every=round(LOOP_STEP_S / STEP_S))
+        # a run of one step: what the run costs before and around its stepping
+        start_up_s, _ = best_of(repeat, lambda: simulate(loop_system, LOOP_STEP_S, record=recorded))
         rows.append((f"numpy loop / native loop FMU at 10 ms through our master, {label}", numpy_s / by_master_s,
                      ">= 10", numpy_s >= 10 * by_master_s,
-                     f"loop FMU {by_master_s * 1e3:.1f} ms (its initialisation included), numpy {numpy_s:.3f} s; "
-                     f"max |difference| every 10 ms {difference:.2g}"))
+                     f"loop FMU {by_master_s * 1e3:.1f} ms, of which a run of one step (loading, initialising) "
+                     f"{start_up_s * 1e3:.1f} ms; numpy {numpy_s:.3f} s; max |difference| every 10 ms "
+                     f"{difference:.2g}"))
         unzipped = extract(str(loop_fmus[paper]), tempfile.mkdtemp(prefix="bench_loop_"))
-        by_fmpy_s, _, numpy_s, _ = best_of_alternating(
-            repeat, lambda: simulate_fmu(unzipped, stop_time=steps * STEP_S, step_size=LOOP_STEP_S,
-                                         output_interval=LOOP_STEP_S, fmi_type="CoSimulation"),
-            lambda: numpy_run(steps))
+
+        def by_fmpy(stop: float):
+            return simulate_fmu(unzipped, stop_time=stop, step_size=LOOP_STEP_S, output_interval=LOOP_STEP_S,
+                                fmi_type="CoSimulation")
+        by_fmpy_s, _, numpy_s, _ = best_of_alternating(repeat, lambda: by_fmpy(steps * STEP_S),
+                                                       lambda: numpy_run(steps))
+        start_up_s, _ = best_of(repeat, lambda: by_fmpy(LOOP_STEP_S))
         rows.append((f"numpy loop / native loop FMU at 10 ms through fmpy simulate_fmu, {label}",
                      numpy_s / by_fmpy_s, ">= 10", numpy_s >= 10 * by_fmpy_s,
-                     f"fmpy {by_fmpy_s * 1e3:.1f} ms (recording every output, FMU extracted beforehand), "
-                     f"numpy {numpy_s:.3f} s"))
+                     f"fmpy {by_fmpy_s * 1e3:.1f} ms, of which a run of one step {start_up_s * 1e3:.1f} ms "
+                     f"(recording every output, FMU extracted beforehand); numpy {numpy_s:.3f} s"))
     system, steps, _, names, _ = loops["000 repetitive"]
     calls = _calls_per_run(lambda: simulate(system, steps * STEP_S, record=names))
     measured = master_share(lambda timing: simulate(system, steps * STEP_S, record=names, timing=timing), repeat)
