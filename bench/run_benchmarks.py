@@ -170,7 +170,7 @@ def paper_loops(repeat: int) -> list[tuple]:
         rows.append((f"FMU loop / numpy loop, {label}", cosim_s / numpy_s, "<= 5",
                      cosim_s / numpy_s <= 5.0,
                      f"FMU {cosim_s:.3f} s, numpy {numpy_s:.3f} s, both returning {', '.join(names)}; "
-                     f"max |difference| {difference:.2g}; FMU loop recording every output "
+                     f"largest difference {difference:.2g}; FMU loop recording every output "
                      f"{every_s:.3f} s ({every_s / numpy_s:.2f}x)"))
         measured = master_share(lambda timing: simulate(system, steps * STEP_S, record=names,
                                                         timing=timing), repeat)
@@ -248,7 +248,7 @@ def native_flavour(repeat: int) -> list[tuple]:
             repeat, lambda: simulate(system, steps * STEP_S, record=names), lambda: numpy_run(steps))
         rows.append((f"native single FMUs through our master / numpy loop, {label}", singles_s / numpy_s, "<= 1",
                      singles_s <= numpy_s,
-                     f"master {singles_s:.3f} s, numpy {numpy_s:.3f} s; max |difference| "
+                     f"master {singles_s:.3f} s, numpy {numpy_s:.3f} s; largest difference "
                      f"{_largest_difference(result, names, signals):.2g}"))
         exposed = {source: output for output, source in
                    next(loop for loop in LOOPS if loop.name == loop_name).outputs.items()}
@@ -263,7 +263,7 @@ def native_flavour(repeat: int) -> list[tuple]:
         rows.append((f"numpy loop / native loop FMU at 10 ms through our master, {label}", numpy_s / by_master_s,
                      ">= 10", numpy_s >= 10 * by_master_s,
                      f"loop FMU {by_master_s * 1e3:.1f} ms, of which a run of one step (loading, initialising) "
-                     f"{start_up_s * 1e3:.1f} ms; numpy {numpy_s:.3f} s; max |difference| every 10 ms "
+                     f"{start_up_s * 1e3:.1f} ms; numpy {numpy_s:.3f} s; largest difference every 10 ms "
                      f"{difference:.2g}"))
         unzipped = extract(str(loop_fmus[paper]), tempfile.mkdtemp(prefix="bench_loop_"))
 
