@@ -185,7 +185,8 @@ def paper_loops(repeat: int) -> list[tuple]:
 
 def _largest_difference(result, names, signals, every: int = 1) -> float:
     """The largest |recorded - numpy| over the names, the numpy signals taken every ``every``-th."""
-    return max(float(np.max(np.abs(result[name] - signal[::every]))) for name, signal in zip(names, signals, strict=True))
+    return max(float(np.max(np.abs(result[name] - signal[::every])))
+               for name, signal in zip(names, signals, strict=True))
 
 
 def _calls_per_run(run) -> int:

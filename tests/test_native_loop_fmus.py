@@ -8,8 +8,9 @@ the package's FMI layer, built by fmi_export.native from the Python loop FMUs).
 - its state saves, restores and serialises to reproduce a run; a state whose sizes do not match
   is refused and leaves the components as they were; a step off the internal grid or too long is
   refused;
-- slow group: the win64 binary under wine gives the linux64 outputs to 1e-12, and fmpy compiles
-  each loop from the sources in its archive into a binary that simulates as the shipped one.
+- slow group: the win64 binary under wine gives the linux64 outputs to 1e-12, fmpy compiles
+  each loop from the sources in its archive into a binary that simulates as the shipped one, and
+  a C host's whole life cycle of each loop is clean under valgrind.
 """
 from __future__ import annotations
 
@@ -247,10 +248,10 @@ def test_a_state_whose_sizes_do_not_match_is_refused_and_the_loop_is_left_as_it_
         loop.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("h, message", [(1e9, "communicationStepSize = 1e+09 s is more than one step runs (100 s at most)"),
-                                        (1.5e-3, "communicationStepSize = 0.0015 s is not a whole multiple of the "
-                                                 "loop's internal step 0.001 s"),
-                                        (4e-4, "not a whole multiple")])
+@pytest.mark.parametrize("h, message", [
+    (1e9, "communicationStepSize = 1e+09 s is more than one step runs (100 s at most)"),
+    (1.5e-3, "communicationStepSize = 0.0015 s is not a whole multiple of the loop's internal step 0.001 s"),
+    (4e-4, "not a whole multiple")])
 def test_a_native_loop_fmu_refuses_a_step_it_cannot_take_instead_of_hanging(native_dir, tmp_path, h, message):
     fmu = str(native_dir / "RepetitiveLoop.fmu")
     results = run_in_subprocess({"fmu": fmu, "unpacked": str(extract(fmu, str(tmp_path))),
@@ -267,7 +268,8 @@ def test_a_link_that_carries_a_value_the_input_refuses_fails_the_step_as_the_pyt
     for flavour, folder in (("python", fmu_dir), ("native", native_dir)):
         fmu = str(folder / "RepetitiveLoop.fmu")
         unpacked = str(extract(fmu, str(tmp_path / flavour)))
-        c1_b0 = next(v.valueReference for v in read_model_description(unpacked).modelVariables if v.name == "ctrl.c1_b0")
+        c1_b0 = next(v.valueReference for v in read_model_description(unpacked).modelVariables
+                     if v.name == "ctrl.c1_b0")
         calls = [["setup", 0.0], ["set_real", [c1_b0], [1e9]], ["enter"], ["exit"], *[["step", 0.0, 1e-2, True]] * 30]
         results = run_in_subprocess({"fmu": fmu, "unpacked": unpacked, "calls": calls})
         failures[flavour] = next((i, r["messages"]) for i, r in enumerate(results) if r["status"])
@@ -333,3 +335,21 @@ def test_fmpy_compiles_each_native_loop_from_its_sources_and_it_simulates_as_shi
     compiled = simulate_fmu(str(unpacked), stop_time=0.5, output_interval=1e-2)
     for column in shipped.dtype.names:
         np.testing.assert_allclose(compiled[column], shipped[column], rtol=1e-12, atol=1e-15, err_msg=column)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+@pytest.mark.parametrize("name", BY_NAME)
+def test_each_native_loop_runs_clean_under_valgrind(native_dir, tmp_path, name):
+    """The C host through a whole life cycle of 50 steps of 10 ms: no invalid access, no leak."""
+    unpacked = Path(extract(str(native_dir / f"{name}.fmu"), str(tmp_path / name)))
+    description = read_model_description(str(unpacked))
+    outputs = [v.valueReference for v in description.modelVariables if v.causality == "output"]
+    host = _host(os.environ.get("CC", "gcc"), tmp_path / "fmi2_host")
+    done = subprocess.run(["valgrind", "--error-exitcode=99", "--leak-check=full", "--errors-for-leak-kinds=all",
+                           str(host), str(unpacked / "binaries" / "linux64" / f"{name}.so"),
+                           (unpacked / "resources").as_uri(), description.guid, "0.01", "-",
+                           ",".join(map(str, outputs))],
+                          input="\n" * 50, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert len(done.stdout.splitlines()) == 51
