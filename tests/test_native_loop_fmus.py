@@ -248,16 +248,26 @@ def test_a_state_whose_sizes_do_not_match_is_refused_and_the_loop_is_left_as_it_
         loop.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("h, message", [
-    (1e9, "communicationStepSize = 1e+09 s is more than one step runs (100 s at most)"),
-    (1.5e-3, "communicationStepSize = 0.0015 s is not a whole multiple of the loop's internal step 0.001 s"),
-    (4e-4, "not a whole multiple")])
-def test_a_native_loop_fmu_refuses_a_step_it_cannot_take_instead_of_hanging(native_dir, tmp_path, h, message):
-    fmu = str(native_dir / "RepetitiveLoop.fmu")
-    results = run_in_subprocess({"fmu": fmu, "unpacked": str(extract(fmu, str(tmp_path))),
-                                 "calls": [["setup", 0.0], ["enter"], ["exit"], ["step", 0.0, h, True]]})
-    assert results[-1]["status"] == 3
-    assert any(message in m for m in results[-1]["messages"]), results[-1]["messages"]
+#: steps a loop FMU refuses, with the message both closed_loop.py and closed_loop.c give
+REFUSED_STEPS = [(1e9, "communicationStepSize = 1e+09 s is more than one step runs (100 s at most); step more often"),
+                 (1.5e-3, "communicationStepSize = 0.0015 s is not a whole multiple of the loop's internal step "
+                          "0.001 s"),
+                 (4e-4, "communicationStepSize = 0.0004 s is not a whole multiple of the loop's internal step "
+                        "0.001 s")]
+
+
+@pytest.mark.parametrize("flavour", ["native", "python"])
+def test_a_loop_fmu_refuses_a_step_it_cannot_take_with_the_python_loops_message(fmu_dir, native_dir, tmp_path,
+                                                                                 flavour):
+    fmu = str((native_dir if flavour == "native" else fmu_dir) / "RepetitiveLoop.fmu")
+    calls = []
+    for h, _ in REFUSED_STEPS:  # each on a fresh start: a refused step leaves the instance in error
+        calls += [["reset"], ["setup", 0.0], ["enter"], ["exit"], ["step", 0.0, h, True]]
+    results = run_in_subprocess({"fmu": fmu, "unpacked": str(extract(fmu, str(tmp_path))), "calls": calls})
+    steps = [r for r in results if r["call"] == "step"]
+    assert [r["status"] for r in steps] == [3] * len(REFUSED_STEPS)
+    for (h, message), result in zip(REFUSED_STEPS, steps):
+        assert any(message in m for m in result["messages"]), (h, result["messages"])
 
 
 def test_a_link_that_carries_a_value_the_input_refuses_fails_the_step_as_the_python_loop_does(fmu_dir, native_dir,
