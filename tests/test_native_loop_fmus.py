@@ -363,3 +363,25 @@ def test_each_native_loop_runs_clean_under_valgrind(native_dir, tmp_path, name):
                           input="\n" * 50, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     assert len(done.stdout.splitlines()) == 51
+
+
+@pytest.mark.parametrize("name", BY_NAME)
+def test_mutated_and_truncated_saved_states_are_refused_or_loaded_never_a_crash(native_dir, tmp_path, name):
+    """300 restores of the loop's serialised state with random bytes changed, some also cut short,
+    in one host process: each is refused with a message (fmi2Error) or loads, and the process
+    lives through all of them and steps on after the last good one."""
+    fmu = str(native_dir / f"{name}.fmu")
+    random = np.random.default_rng(12)
+    calls = [["setup", 0.0], ["enter"], ["exit"], *[["step", 0.0, 1e-2, True]] * 20, ["save"]]
+    for _ in range(300):
+        mutations = [[int(p), int(b)] for p, b in zip(random.integers(0, 1 << 20, 3), random.integers(0, 256, 3))]
+        calls.append(["serialize_restore", 0, mutations, int(random.integers(0, 1 << 20)) if random.random() < 0.2
+                      else 0])
+    calls += [["serialize_restore", 0, [], 0], ["step", 0.0, 1e-2, True]]
+    results = run_in_subprocess({"fmu": fmu, "unpacked": str(extract(fmu, str(tmp_path))), "calls": calls},
+                                timeout=120)
+    restores = [r for r in results if r["call"] == "serialize_restore"]
+    assert all(r["status"] == 0 or (r["status"] == 3 and r["messages"]) for r in restores)
+    # both kinds happen: a changed sample of a delay line is a state too, a changed size is not
+    assert 0 < sum(r["status"] == 3 for r in restores) < len(restores)
+    assert [r["status"] for r in results[-2:]] == [0, 0]
