@@ -207,22 +207,22 @@ def loop_info_header(layout: LoopLayout, component_descriptions: dict[str, bytes
     declared = {name: _variables(component_descriptions[cls]) for name, cls in layout.components.items()}
     index = {name: i for i, name in enumerate(layout.components)}
 
-    def port(text: str, causality: str) -> tuple[str, str, ET.Element]:
+    def port(text: str, causality: str) -> tuple[str, ET.Element]:
         component, _, name = text.partition(".")
         variable = declared[component].get(name)
         if variable is None or variable.get("causality") != causality or _type_of(variable).tag != "Real":
             raise ValueError(f"{text} is not a Real {causality} of {layout.components[component]}")
-        return component, name, variable
+        return component, variable
 
     links = []
     for source, target in layout.connections:
-        source_component, _, source_variable = port(source, "output")
-        target_component, _, target_variable = port(target, "input")
+        source_component, source_variable = port(source, "output")
+        target_component, target_variable = port(target, "input")
         links.append(f'    {{{index[source_component]}, {source_variable.get("valueReference")}u, "{source}", '
                      f'{index[target_component]}, {_variable_row(target_variable, target)}}},')
     outputs = []
     for output, source in layout.outputs.items():
-        component, _, variable = port(source, "output")
+        component, variable = port(source, "output")
         outputs.append(f'    {{{loop_variables[output].get("valueReference")}u, {index[component]}, '
                        f'{variable.get("valueReference")}u}}, /* {output} = {source} */')
     parameters = []
