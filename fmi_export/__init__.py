@@ -232,6 +232,20 @@ def _c_double(text: str | None) -> str:
     return "0.0" if text is None else repr(float(text))
 
 
+def variable_initialiser(variable: ET.Element, name: str | None = None) -> str:
+    """The C initialiser of fmu_layer.h's Variable for a ScalarVariable element (named ``name``
+    when given, else by its own name)."""
+    type_node = next(child for child in variable if child.tag in _TYPES)
+    bounds = variable.find(f"Annotations/Tool[@name='{ANNOTATION_TOOL}']/Bounds")
+    exclusive = {side: int(bounds is not None and bounds.get(f"exclusive{side}") == "true") for side in ("Min", "Max")}
+    return (f'{{{variable.get("valueReference")}u, "{_c_literal(name or variable.get("name"))}", '
+            f'{_TYPES[type_node.tag]}, {_CAUSALITIES[variable.get("causality", "local")]}, '
+            f'{_VARIABILITIES[variable.get("variability", "continuous")]}, '
+            f'{int(type_node.get("min") is not None)}, {exclusive["Min"]}, {_c_double(type_node.get("min"))}, '
+            f'{int(type_node.get("max") is not None)}, {exclusive["Max"]}, {_c_double(type_node.get("max"))}, '
+            f'"{_c_literal(type_node.get("unit", ""))}"}}')
+
+
 def variable_table_header(model_description: bytes) -> str:
     """model_info.h for fmu_layer.h: identifier, GUID and the variable table of a modelDescription.
 
@@ -247,18 +261,8 @@ def variable_table_header(model_description: bytes) -> str:
     rows, names, starts = [], [], []
     for variable in root.find("ModelVariables"):
         type_node = next(child for child in variable if child.tag in _TYPES)
-        bounds = variable.find(f"Annotations/Tool[@name='{ANNOTATION_TOOL}']/Bounds")
-        exclusive = {side: int(bounds is not None and bounds.get(f"exclusive{side}") == "true")
-                     for side in ("Min", "Max")}
         name = variable.get("name")
-        causality = variable.get("causality", "local")
-        variability = variable.get("variability", "continuous")
-        rows.append(
-            f'    {{{variable.get("valueReference")}u, "{_c_literal(name)}", {_TYPES[type_node.tag]}, '
-            f'{_CAUSALITIES[causality]}, {_VARIABILITIES[variability]}, '
-            f'{int(type_node.get("min") is not None)}, {exclusive["Min"]}, {_c_double(type_node.get("min"))}, '
-            f'{int(type_node.get("max") is not None)}, {exclusive["Max"]}, {_c_double(type_node.get("max"))}, '
-            f'"{_c_literal(type_node.get("unit", ""))}"}},')
+        rows.append(f"    {variable_initialiser(variable)},")
         if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
             names.append(f"    VR_{name} = {variable.get('valueReference')}u,")
             start = type_node.get("start")

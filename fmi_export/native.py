@@ -20,7 +20,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-from . import LAYER_SOURCES, fmi2_headers, variable_table_header
+from . import LAYER_SOURCES, fmi2_headers, variable_initialiser, variable_table_header
 
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 WINDOWS_COMPILER = "x86_64-w64-mingw32-gcc"
@@ -103,16 +103,24 @@ def build_native_fmu(python_fmu: Path, model_c: Path, output: Path, platforms: t
         sources[path.name] = path.read_bytes()
     for name in FMI2_HEADERS:
         sources[name] = (fmi2_headers() / name).read_bytes()
-    description = native_model_description(python_description, sorted(sources))
+    return _write_native_fmu(python_description, sources, sorted(sources), output, platforms)
+
+
+def _write_native_fmu(python_description: bytes, sources: dict[str, bytes], listed: list[str], output: Path,
+                      platforms: tuple[str, ...]) -> Path:
+    """The native FMU of ``sources`` (path under sources/ -> content; ``listed``: the files the
+    modelDescription names, of which it keeps the C ones) at ``output``: the modelDescription
+    made native with a GUID of its own, the generated model_info.h, a binary per platform."""
+    description = native_model_description(python_description, listed)
     root = ET.fromstring(description)
     root.set("guid", _guid(python_description, sources))
     description = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-    sources["model_info.h"] = variable_table_header(description).encode()
+    sources = {**sources, "model_info.h": variable_table_header(description).encode()}
     identifier = root.find("CoSimulation").get("modelIdentifier")
     with tempfile.TemporaryDirectory(prefix="native_fmu_") as work:
         sources_dir = Path(work) / "sources"
-        sources_dir.mkdir()
         for name, content in sources.items():
+            (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)  # a loop's components have folders
             (sources_dir / name).write_bytes(content)
         binaries = {platform: compile_binary(platform, sources_dir, identifier, Path(work)) for platform in platforms}
         partial = output.with_suffix(".fmu.partial")
@@ -183,21 +191,6 @@ def _type_of(variable: ET.Element) -> ET.Element:
     return next(child for child in variable if child.tag in ("Real", "Integer", "Boolean", "String"))
 
 
-def _variable_row(variable: ET.Element, name: str) -> str:
-    """A Variable initialiser (fmu_layer.h) for one input of a component, named ``name``."""
-    from . import ANNOTATION_TOOL, _CAUSALITIES, _VARIABILITIES, _c_double, _c_literal
-
-    kind = _type_of(variable)
-    bounds = variable.find(f"Annotations/Tool[@name='{ANNOTATION_TOOL}']/Bounds")
-    exclusive = {side: int(bounds is not None and bounds.get(f"exclusive{side}") == "true") for side in ("Min", "Max")}
-    return (f'{{{variable.get("valueReference")}u, "{_c_literal(name)}", VAR_REAL, '
-            f'{_CAUSALITIES[variable.get("causality", "local")]}, '
-            f'{_VARIABILITIES[variable.get("variability", "continuous")]}, '
-            f'{int(kind.get("min") is not None)}, {exclusive["Min"]}, {_c_double(kind.get("min"))}, '
-            f'{int(kind.get("max") is not None)}, {exclusive["Max"]}, {_c_double(kind.get("max"))}, '
-            f'"{_c_literal(kind.get("unit", ""))}"}}')
-
-
 def loop_info_header(layout: LoopLayout, component_descriptions: dict[str, bytes]) -> str:
     """loop_info.h for models/closed_loop.c: the loop's components with their models' function
     tables, the links in evaluation order, the exposed outputs and the parameters (loop value
@@ -219,7 +212,7 @@ def loop_info_header(layout: LoopLayout, component_descriptions: dict[str, bytes
         source_component, source_variable = port(source, "output")
         target_component, target_variable = port(target, "input")
         links.append(f'    {{{index[source_component]}, {source_variable.get("valueReference")}u, "{source}", '
-                     f'{index[target_component]}, {_variable_row(target_variable, target)}}},')
+                     f'{index[target_component]}, {variable_initialiser(target_variable, target)}}},')
     outputs = []
     for output, source in layout.outputs.items():
         component, variable = port(source, "output")
@@ -299,24 +292,5 @@ def build_native_loop_fmu(python_loop_fmu: Path, fmu_dir: Path, twins: dict[str,
         sources[f"component_{model}.c"] = component_unit(model, twin).encode()
     sources["loop_info.h"] = loop_info_header(layout, descriptions).encode()
     # only the top-level C files are compiled; the twins are included by their component units
-    description = native_model_description(layout.description, sorted(name for name in sources if "/" not in name))
-    root = ET.fromstring(description)
-    root.set("guid", _guid(layout.description, sources))
-    description = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-    sources["model_info.h"] = variable_table_header(description).encode()
-    identifier = root.find("CoSimulation").get("modelIdentifier")
-    with tempfile.TemporaryDirectory(prefix="native_loop_fmu_") as work:
-        sources_dir = Path(work) / "sources"
-        for name, content in sources.items():
-            (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)
-            (sources_dir / name).write_bytes(content)
-        binaries = {platform: compile_binary(platform, sources_dir, identifier, Path(work)) for platform in platforms}
-        partial = output.with_suffix(".fmu.partial")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as target:
-            target.writestr("modelDescription.xml", description)
-            for platform, binary in binaries.items():
-                target.write(binary, f"binaries/{platform}/{binary.name}")
-            for name in sorted(sources):
-                target.writestr(f"sources/{name}", sources[name])
-        os.replace(partial, output)
-    return output
+    return _write_native_fmu(layout.description, sources, sorted(name for name in sources if "/" not in name),
+                             output, platforms)
