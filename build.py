@@ -1,10 +1,13 @@
-"""Build every model in models/ into an FMI 2.0 Co-Simulation FMU in fmus/ with pythonfmu.
+"""Build every model in models/ into an FMI 2.0 Co-Simulation FMU in fmus/ with pythonfmu, on the
+package's own FMI layer (fmi_export/), and its native twins.
 
     python build.py            build what changed
     python build.py --force    rebuild everything
 
-It also builds the papers' main loops as container FMUs of those FMUs (fmus/RepetitiveLoop.fmu,
-ShapedPIDLoop.fmu, ContourLoop.fmu), so `fmpy simulate` runs a whole closed loop.
+It also builds the papers' main loops as loop FMUs (fmus/RepetitiveLoop.fmu, ShapedPIDLoop.fmu,
+ContourLoop.fmu), so `fmpy simulate` runs a whole closed loop; the native FMU of every model with
+a C twin (models/<model>.c) and of every loop in fmus/native/, and their FMI 3.0 archives in
+fmus/native/fmi3/.
 
 A model is a file in models/ that defines a subclass of ``ServoSlave``. Each FMU packs its model
 module, the shared glue and the local modules the model imports. An FMU is rebuilt only when
@@ -72,22 +75,20 @@ def local_imports(script: Path) -> list[Path]:
 
 
 def _export_layer():
-    """The package's own FMI export layer (fmi_export/), if present."""
+    """The package's own FMI layer (fmi_export/), which every FMU runs on."""
+    sys.path.insert(0, str(ROOT))
     try:
-        sys.path.insert(0, str(ROOT))
         import fmi_export
-    except ImportError:
-        return None
     finally:
         sys.path.remove(str(ROOT))
-    return fmi_export if hasattr(fmi_export, "repair_fmu") else None
+    return fmi_export
 
 
 def content_hash(script: Path, extra: list[Path]) -> str:
     import pythonfmu
 
     digest = hashlib.sha256(pythonfmu.__version__.encode())
-    layer_sources = sorted((ROOT / "fmi_export").rglob("*")) if (ROOT / "fmi_export").exists() else []
+    layer_sources = sorted((ROOT / "fmi_export").rglob("*"))
     for path in [Path(__file__), script, *extra, *layer_sources]:
         if path.is_file() and "__pycache__" not in path.parts:
             digest.update(path.name.encode())
@@ -106,8 +107,7 @@ def build_one(script: Path, layer) -> Path:
                                    canSerializeFMUstate="true")
     finally:
         sys.path.remove(str(MODELS))
-    if layer is not None:
-        layer.repair_fmu(fmu, NATIVE_BUILD)
+    layer.repair_fmu(fmu, NATIVE_BUILD)
     problems = validate_fmu(str(fmu))
     if problems:
         fmu.unlink()
