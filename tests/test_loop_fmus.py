@@ -64,8 +64,16 @@ def _difference(result, master, loop) -> dict[str, float]:
 
 @pytest.mark.parametrize("name", BY_NAME)
 def test_each_loop_fmu_is_valid_and_carries_only_what_it_needs(loop_dir, name):
+    import fmpy
+    from lxml import etree
+
     fmu = loop_dir / f"{name}.fmu"
     assert validate_fmu(str(fmu)) == []
+    schema = etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "schema" / "fmi2" /
+                                             "fmi2ModelDescription.xsd")))
+    with zipfile.ZipFile(fmu) as archive:
+        document = etree.fromstring(archive.read("modelDescription.xml"))
+    assert schema.validate(document), schema.error_log
     description = read_model_description(str(fmu))
     assert [v.name for v in description.modelVariables if v.causality == "output"] == list(BY_NAME[name].outputs)
     assert float(description.defaultExperiment.stepSize) == 1e-3
