@@ -67,8 +67,9 @@ def test_each_native_fmu_is_valid_and_declares_its_python_twins_variables(fmu_di
     assert [(u.variable.name, [d.name for d in u.dependencies]) for u in ours.outputs] == \
         [(u.variable.name, [d.name for d in u.dependencies]) for u in twin.outputs]
     assert ours.coSimulation.needsExecutionTool is False and ours.guid != twin.guid
-    assert {n for n in names if n.startswith("binaries/")} == {f"binaries/linux64/{name}.so",
-                                                             f"binaries/win64/{name}.dll"}
+    # win64 wherever mingw-w64 is installed (CI installs it; the wine test runs every such binary)
+    windows = {f"binaries/win64/{name}.dll"} if shutil.which("x86_64-w64-mingw32-gcc") else set()
+    assert {n for n in names if n.startswith("binaries/")} == {f"binaries/linux64/{name}.so", *windows}
     listed = ours.buildConfigurations[0].sourceFileSets[0].sourceFiles
     assert "fmi2_layer.c" in listed and all(f"sources/{f}" in names for f in listed)
     assert not any(n.startswith("resources/") for n in names)
