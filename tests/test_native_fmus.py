@@ -211,7 +211,7 @@ def test_every_win64_binary_runs_under_wine_and_gives_the_linux64_outputs(native
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("name", MODELS + ["RepetitiveLoop", "ShapedPIDLoop", "ContourLoop"])
 def test_every_native_fmu_compiles_from_its_sources_with_fmpy_and_simulates_as_shipped(native_dir, tmp_path, name):
     from fmpy.build import build_platform_binary
 

@@ -8,9 +8,9 @@ the package's FMI layer, built by fmi_export.native from the Python loop FMUs).
 - its state saves, restores and serialises to reproduce a run; a state whose sizes do not match
   is refused and leaves the components as they were; a step off the internal grid or too long is
   refused;
-- slow group: the win64 binary under wine gives the linux64 outputs to 1e-12, fmpy compiles
-  each loop from the sources in its archive into a binary that simulates as the shipped one, and
-  a C host's whole life cycle of each loop is clean under valgrind.
+- slow group: the win64 binary under wine gives the linux64 outputs to 1e-12, and a C host's
+  whole life cycle of each loop is clean under valgrind (fmpy's compile of each loop from its
+  sources is tests/test_native_fmus.py's, with every native FMU).
 """
 from __future__ import annotations
 
@@ -329,23 +329,6 @@ def test_the_win64_loop_binary_runs_under_wine_and_gives_the_linux64_outputs(nat
     assert np.max(np.abs(linux[-1, 1:] - linux[0, 1:])) > 0  # the loop moved
     scale = np.maximum(1.0, np.max(np.abs(linux), axis=0))
     assert np.all(np.abs(windows - linux) <= 1e-12 * scale), float(np.max(np.abs(windows - linux) / scale))
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", BY_NAME)
-def test_fmpy_compiles_each_native_loop_from_its_sources_and_it_simulates_as_shipped(native_dir, tmp_path, name):
-    from fmpy.build import build_platform_binary
-
-    unpacked = Path(extract(str(native_dir / f"{name}.fmu"), str(tmp_path / "unpacked")))
-    shipped = simulate_fmu(str(unpacked), stop_time=0.5, output_interval=1e-2)
-    (unpacked / "binaries" / "linux64" / f"{name}.so").unlink()
-    build_dir = tmp_path / "build"
-    build_dir.mkdir()
-    build_platform_binary(unpacked, build_dir)
-    assert (unpacked / "binaries" / "linux64" / f"{name}.so").is_file()
-    compiled = simulate_fmu(str(unpacked), stop_time=0.5, output_interval=1e-2)
-    for column in shipped.dtype.names:
-        np.testing.assert_allclose(compiled[column], shipped[column], rtol=1e-12, atol=1e-15, err_msg=column)
 
 
 @pytest.mark.slow
