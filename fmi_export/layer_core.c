@@ -248,16 +248,26 @@ static int check_values(Instance *inst, const char *function, const unsigned int
     return 1;
 }
 
-/* Every Real output finite, or an error naming the first that is not and the parameters. */
+/* Every Real output finite, or an error naming the first that is not and the parameters. All
+ * outputs are read in one call: for the Python back end each call takes the interpreter lock. */
 static int check_outputs(Instance *inst, const char *function)
 {
+    unsigned int vrs[MODEL_N_VARIABLES];
+    double values[MODEL_N_VARIABLES];
+    const Variable *outputs[MODEL_N_VARIABLES];
+    size_t n = 0;
     for (size_t i = 0; i < MODEL_N_VARIABLES; i++) {
         const Variable *v = &MODEL_VARIABLES[i];
-        if (v->type != VAR_REAL || v->causality != CAUSALITY_OUTPUT) continue;
-        double value;
-        int result = model_get_real(inst->model, &v->vr, 1, &value);
-        if (result <= 0) return layer_model_status(inst, result);
-        if (isfinite(value)) continue;
+        if (v->type == VAR_REAL && v->causality == CAUSALITY_OUTPUT) {
+            outputs[n] = v;
+            vrs[n++] = v->vr;
+        }
+    }
+    if (n == 0) return LAYER_OK;
+    int result = model_get_real(inst->model, vrs, n, values);
+    if (result <= 0) return layer_model_status(inst, result);
+    for (size_t k = 0; k < n; k++) {
+        if (isfinite(values[k])) continue;
         char parameters[1024] = "";
         size_t used = 0;
         for (size_t j = 0; j < MODEL_N_VARIABLES && used < sizeof parameters; j++) {
@@ -265,13 +275,13 @@ static int check_outputs(Instance *inst, const char *function)
             double x;
             if (p->type != VAR_REAL || p->causality != CAUSALITY_PARAMETER
                 || model_get_real(inst->model, &p->vr, 1, &x) <= 0) continue;
-            int n = snprintf(parameters + used, sizeof parameters - used, "%s%s = %g%s%s", used ? ", " : "",
-                             p->name, x, p->unit[0] ? " " : "", p->unit);
-            if (n > 0) used += (size_t)n;
+            int written = snprintf(parameters + used, sizeof parameters - used, "%s%s = %g%s%s", used ? ", " : "",
+                                   p->name, x, p->unit[0] ? " " : "", p->unit);
+            if (written > 0) used += (size_t)written;
         }
         return layer_fail(inst, LAYER_ERROR,
                           "%s: output %s = %g at t = %.17g is not finite; it came from the parameters %s", function,
-                          v->name, value, inst->time, parameters[0] ? parameters : "(none)");
+                          outputs[k]->name, values[k], inst->time, parameters[0] ? parameters : "(none)");
     }
     return LAYER_OK;
 }
