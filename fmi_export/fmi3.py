@@ -12,8 +12,6 @@ x86_64-windows. The variable table model_info.h is generated from the FMI 2.0 de
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
@@ -177,22 +175,6 @@ def build_fmi3_fmu(fmi2_fmu: Path, output: Path, platforms: tuple[str, ...]) -> 
     identifier = fmi2_root.find("CoSimulation").get("modelIdentifier")
     sources["model_info.h"] = variable_table_header(table_description(fmi2_description, token)).encode()
     sources["buildDescription.xml"] = build_description(identifier, sorted(sources))
-    with tempfile.TemporaryDirectory(prefix="fmi3_fmu_") as work:
-        sources_dir = Path(work) / "sources"
-        sources_dir.mkdir()
-        for name, content in sources.items():
-            (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)  # a loop's components have folders
-            (sources_dir / name).write_bytes(content)
-        binaries = {platform: native.compile_binary(PLATFORMS[platform], sources_dir, identifier, Path(work))
-                    for platform in platforms}
-        output.parent.mkdir(parents=True, exist_ok=True)
-        partial = output.with_suffix(".fmu.partial")
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as target:
-            target.writestr("modelDescription.xml", fmi3_model_description(fmi2_description, token))
-            for platform, binary in binaries.items():
-                target.write(binary, f"binaries/{platform}/{binary.name}")
-            for name in sorted(sources):
-                target.writestr(f"sources/{name}", sources[name])
-        os.replace(partial, output)
-    return output
+    return native.write_archive(output, fmi3_model_description(fmi2_description, token), sources, identifier,
+                                {platform: PLATFORMS[platform] for platform in platforms})
 

@@ -117,17 +117,26 @@ def _write_native_fmu(python_description: bytes, sources: dict[str, bytes], list
     description = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     sources = {**sources, "model_info.h": variable_table_header(description).encode()}
     identifier = root.find("CoSimulation").get("modelIdentifier")
+    return write_archive(output, description, sources, identifier, {platform: platform for platform in platforms})
+
+
+def write_archive(output: Path, description: bytes, sources: dict[str, bytes], identifier: str,
+                  platforms: dict[str, str]) -> Path:
+    """Compile ``sources`` (path under sources/ -> content) into a binary per platform (its folder
+    under binaries/ -> the platform compile_binary builds for) and write the FMU to ``output``."""
     with tempfile.TemporaryDirectory(prefix="native_fmu_") as work:
         sources_dir = Path(work) / "sources"
         for name, content in sources.items():
             (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)  # a loop's components have folders
             (sources_dir / name).write_bytes(content)
-        binaries = {platform: compile_binary(platform, sources_dir, identifier, Path(work)) for platform in platforms}
+        binaries = {folder: compile_binary(platform, sources_dir, identifier, Path(work))
+                    for folder, platform in platforms.items()}
+        output.parent.mkdir(parents=True, exist_ok=True)
         partial = output.with_suffix(".fmu.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as target:
             target.writestr("modelDescription.xml", description)
-            for platform, binary in binaries.items():
-                target.write(binary, f"binaries/{platform}/{binary.name}")
+            for folder, binary in binaries.items():
+                target.write(binary, f"binaries/{folder}/{binary.name}")
             for name in sorted(sources):
                 target.writestr(f"sources/{name}", sources[name])
         os.replace(partial, output)
