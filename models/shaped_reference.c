@@ -73,6 +73,27 @@ static double series(const double *alphas, const double *coefficients, int count
     return sum;
 }
 
+/* series() of orders 0, 1 and 2 at one tau, each sum as series() forms it, with one sine and
+ * cosine per term (the profile's three outputs at every step). */
+static void series3(const double *alphas, const double *coefficients, int count, double tau,
+                    double *force, double *velocity, double *position)
+{
+    double square = tau * tau, cube = pow(tau, 3.0), sum0 = 0.0, sum1 = 0.0, sum2 = 0.0;
+    int i;
+    for (i = 0; i < count; i++) {
+        double a = alphas[i], at = a * tau, sine = sin(at), cosine = cos(at), a2 = a * a;
+        double body0 = a * (0.5 - tau) + sine - 0.5 * a * cosine;
+        double body1 = a * (0.5 * tau - 0.5 * square) + (1.0 - cosine) / a - 0.5 * sine;
+        double body2 = a * (square / 4.0 - cube / 6.0) + tau / a - sine / a2 + (cosine - 1.0) / (2.0 * a);
+        sum0 += body0 / a2 * coefficients[i];
+        sum1 += body1 / a2 * coefficients[i];
+        sum2 += body2 / a2 * coefficients[i];
+    }
+    *force = sum0;
+    *velocity = sum1;
+    *position = sum2;
+}
+
 /* --- the design ---------------------------------------------------------------------------- */
 
 static double tan_root_function(double x, void *data)
@@ -92,24 +113,35 @@ static void ramp_sine_alphas(int count, double *alphas)
 }
 
 /* The nodes and weights of _half_interval_nodes(max_rate): Gauss-Legendre of order
- * 64 + ceil(max_rate) on [0, 1/2] and on [1/2, 1]; tau and w hold 2 * order values. */
-static int half_interval_nodes(double max_rate, double **tau, double **w)
+ * 64 + ceil(max_rate) on [0, 1/2] and on [1/2, 1], kept in a cache for the next call of the same
+ * order (the move time's search asks for the same orders some forty times); tau and w hold
+ * 2 * order values. */
+typedef struct {
+    int order;
+    double *block; /* tau, then w */
+} Nodes;
+
+static int half_interval_nodes(double max_rate, Nodes *cache, double **tau, double **w)
 {
     int order = 64 + (int)ceil(max_rate), i;
-    double *block = malloc(4 * (size_t)order * sizeof *block);
-    if (!block)
-        return 0;
-    *tau = block;
-    *w = block + 2 * order;
-    /* leggauss' nodes x and weights go where w will be; each pair is read before it is
-     * overwritten with the two half-interval weights */
-    gauss_legendre(order, block + 2 * order, block + 3 * order);
-    for (i = 0; i < order; i++) {
-        double x = (*w)[i], weight = (*w)[order + i];
-        (*tau)[i] = 0.25 * (x + 1.0);
-        (*tau)[order + i] = (*tau)[i] + 0.5;
-        (*w)[i] = (*w)[order + i] = 0.25 * weight;
+    if (cache->order != order) {
+        double *block = realloc(cache->block, 4 * (size_t)order * sizeof *block);
+        if (!block)
+            return 0;
+        cache->block = block;
+        cache->order = order;
+        /* leggauss' nodes x and weights go where w will be; each pair is read before it is
+         * overwritten with the two half-interval weights */
+        gauss_legendre(order, block + 2 * order, block + 3 * order);
+        for (i = 0; i < order; i++) {
+            double x = block[2 * order + i], weight = block[3 * order + i];
+            block[i] = 0.25 * (x + 1.0);
+            block[order + i] = block[i] + 0.5;
+            block[2 * order + i] = block[3 * order + i] = 0.25 * weight;
+        }
     }
+    *tau = cache->block;
+    *w = cache->block + 2 * order;
     return 2 * order;
 }
 
@@ -118,32 +150,31 @@ typedef struct {
     int terms, frequencies;
     double rho, x_f, F_peak, mass;
     double *scratch_coefficients;
+    Nodes fit_nodes, spectral_nodes;
     int failed; /* out of memory or a rank-deficient least-squares problem */
 } Design;
 
 /* shape_coefficients: the B_i minimising eq. 11 for the dimensionless frequencies band * T. */
-static int shape_coefficients(const Design *d, double move_time, double *coefficients)
+static int shape_coefficients(Design *d, double move_time, double *coefficients)
 {
     const int L = d->terms, n = d->frequencies;
     double *tau, *w, *spectral_tau, *spectral_w, *matrix, *target, *basis, *re, *im;
     double max_omega = 0.0, root_rho = sqrt(d->rho);
     int nodes, spectral_nodes, rows, i, j, k, ok;
 
-    nodes = half_interval_nodes(d->alphas[L - 1], &tau, &w);
+    nodes = half_interval_nodes(d->alphas[L - 1], &d->fit_nodes, &tau, &w);
     if (!nodes)
         return 0;
     for (k = 0; k < n; k++)
         max_omega = fmax(max_omega, fabs(d->band[k] * move_time));
-    spectral_nodes = half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), &spectral_tau, &spectral_w);
+    spectral_nodes = half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), &d->spectral_nodes,
+                                         &spectral_tau, &spectral_w);
     rows = nodes + 2 * n;
     /* the least-squares matrix and target, then the terms at the spectral nodes and one
      * frequency's transforms (real, imaginary) */
     matrix = malloc(((size_t)rows * (size_t)(L + 1) + (size_t)spectral_nodes * (size_t)L
                      + 2 * (size_t)L) * sizeof *matrix);
     if (!spectral_nodes || !matrix) {
-        free(tau);
-        if (spectral_nodes)
-            free(spectral_tau);
         free(matrix);
         return 0;
     }
@@ -180,8 +211,6 @@ static int shape_coefficients(const Design *d, double move_time, double *coeffic
         target[nodes + j] = target[nodes + n + j] = 0.0;
     }
     ok = least_squares(rows, L, matrix, target, coefficients);
-    free(tau);
-    free(spectral_tau);
     free(matrix);
     return ok;
 }
@@ -312,13 +341,54 @@ int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, 
                   double rho, double x_f, double F_peak, double mass, double *alphas,
                   double *coefficients, double *move_time);
 
+/* The move time T_f (s) at which the design travels d->x_f and its coefficients (N): a bracket
+ * grown by 5 % from the bang-bang move time, then brentq. */
+static int move_time_search(const Instance *instance, Design *d, double *coefficients,
+                            double *move_time)
+{
+    double factor, low, high;
+    int i, found = 0, converged;
+
+    low = high = 2.0 * sqrt(d->x_f * d->mass / d->F_peak); /* the bang-bang move time */
+    for (i = 0; i < 200 && !d->failed; i++) {
+        high *= 1.05;
+        if (travel_error(high, d) > 0.0) {
+            found = 1;
+            break;
+        }
+        low = high;
+    }
+    if (d->failed) {
+        layer_log(instance, 3, "the shaped input's least-squares problem is singular or out of "
+                  "memory (n_terms = %d, n = %d)", d->terms, d->frequencies);
+        return 0;
+    }
+    if (!found) {
+        char travel[32], weight[32];
+        python_repr(d->x_f, travel, sizeof travel);
+        python_repr(d->rho, weight, sizeof weight);
+        layer_log(instance, 3, "no move time up to %.4g s reaches travel %s m; rho = %s may be "
+                  "too large for n_terms = %d", high, travel, weight, d->terms);
+        return 0;
+    }
+    *move_time = brentq(travel_error, d, low, high, 1e-12 * high, 1e-13, &converged);
+    if (d->failed || !converged || !normalised(d, *move_time, coefficients, &factor)) {
+        layer_log(instance, 3, "the shaped input's move time did not converge between %g s and "
+                  "%g s", low, high);
+        return 0;
+    }
+    for (i = 0; i < d->terms; i++)
+        coefficients[i] *= d->F_peak;
+    return 1;
+}
+
 int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, double gamma,
                   double rho, double x_f, double F_peak, double mass, double *alphas,
                   double *coefficients, double *move_time)
 {
-    double band[MAX_FREQUENCIES], scratch[MAX_TERMS], factor, low, high;
-    Design d;
-    int i, found = 0, converged;
+    double band[MAX_FREQUENCIES], scratch[MAX_TERMS];
+    Design d = {0};
+    int i, ok;
 
     if (n == 1) {
         band[0] = omega_0;
@@ -339,39 +409,10 @@ int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, 
     d.F_peak = F_peak;
     d.mass = mass;
     d.scratch_coefficients = scratch;
-    d.failed = 0;
-
-    low = high = 2.0 * sqrt(x_f * mass / F_peak); /* the bang-bang move time */
-    for (i = 0; i < 200 && !d.failed; i++) {
-        high *= 1.05;
-        if (travel_error(high, &d) > 0.0) {
-            found = 1;
-            break;
-        }
-        low = high;
-    }
-    if (d.failed) {
-        layer_log(instance, 3, "the shaped input's least-squares problem is singular or out of "
-                  "memory (n_terms = %d, n = %d)", n_terms, n);
-        return 0;
-    }
-    if (!found) {
-        char travel[32], weight[32];
-        python_repr(x_f, travel, sizeof travel);
-        python_repr(rho, weight, sizeof weight);
-        layer_log(instance, 3, "no move time up to %.4g s reaches travel %s m; rho = %s may be "
-                  "too large for n_terms = %d", high, travel, weight, n_terms);
-        return 0;
-    }
-    *move_time = brentq(travel_error, &d, low, high, 1e-12 * high, 1e-13, &converged);
-    if (d.failed || !converged || !normalised(&d, *move_time, coefficients, &factor)) {
-        layer_log(instance, 3, "the shaped input's move time did not converge between %g s and "
-                  "%g s", low, high);
-        return 0;
-    }
-    for (i = 0; i < n_terms; i++)
-        coefficients[i] *= F_peak;
-    return 1;
+    ok = move_time_search(instance, &d, coefficients, move_time);
+    free(d.fit_nodes.block);
+    free(d.spectral_nodes.block);
+    return ok;
 }
 
 /* --- the profile at a time ----------------------------------------------------------------- */
@@ -387,12 +428,12 @@ static void evaluate(Model *p, double t)
         p->r = clipped < half ? 0.5 * accel * (clipped * clipped)
                               : p->x_f - 0.5 * accel * ((T - clipped) * (T - clipped));
     } else {            /* ShapedInput */
-        double tau = fmin(fmax(t / T, 0.0), 1.0);
-        const double *a = p->alphas, *b = p->coefficients;
-        int count = p->n_terms;
-        p->F_ref = t >= 0.0 && t <= T ? series(a, b, count, tau, 0) : 0.0;
-        p->v_ref = t >= 0.0 && t < T ? T / p->mass * series(a, b, count, tau, 1) : 0.0;
-        p->r = t >= T ? p->x_f : t >= 0.0 ? T * T / p->mass * series(a, b, count, tau, 2) : 0.0;
+        double tau = fmin(fmax(t / T, 0.0), 1.0), force = 0.0, velocity = 0.0, position = 0.0;
+        if (t >= 0.0 && t <= T)
+            series3(p->alphas, p->coefficients, p->n_terms, tau, &force, &velocity, &position);
+        p->F_ref = force;
+        p->v_ref = t < T ? T / p->mass * velocity : 0.0;
+        p->r = t >= T ? p->x_f : t >= 0.0 ? T * T / p->mass * position : 0.0;
     }
 }
 
