@@ -38,9 +38,11 @@ typedef struct {
     double omega_0, gamma, rho, x_f, F_peak, mass;
     double start_time;
     int initialising;
-    /* the design */
+    /* the design, and the parameters it was made for */
     double alphas[MAX_TERMS], coefficients[MAX_TERMS]; /* coefficients in N */
     double move_time;
+    int designed, designed_shaped, designed_n, designed_n_terms;
+    double designed_for[6]; /* omega_0, gamma, rho, x_f, F_peak, mass */
     double grid_origin, grid_spacing; /* the Python twin's current block: t0, h */
     /* published */
     double time, F_ref, v_ref, r;
@@ -113,36 +115,42 @@ static void ramp_sine_alphas(int count, double *alphas)
 }
 
 /* The nodes and weights of _half_interval_nodes(max_rate): Gauss-Legendre of order
- * 64 + ceil(max_rate) on [0, 1/2] and on [1/2, 1], kept in a cache for the next call of the same
- * order (the move time's search asks for the same orders some forty times); tau and w hold
- * 2 * order values. */
+ * 64 + ceil(max_rate) on [0, 1/2] and on [1/2, 1], with the terms term_i(tau_k) of the design's
+ * alphas there, kept for the next call of the same order: the move time's search asks for the
+ * same orders some forty times, and neither the nodes nor the terms depend on the move time. */
 typedef struct {
-    int order;
-    double *block; /* tau, then w */
+    int order, count;  /* count = 2 * order nodes */
+    double *tau, *w;   /* count each */
+    double *terms;     /* count * L: term_i(tau_k) at terms[k * L + i] */
 } Nodes;
 
-static int half_interval_nodes(double max_rate, Nodes *cache, double **tau, double **w)
+static int half_interval_nodes(double max_rate, const double *alphas, int L, Nodes *cache)
 {
-    int order = 64 + (int)ceil(max_rate), i;
-    if (cache->order != order) {
-        double *block = realloc(cache->block, 4 * (size_t)order * sizeof *block);
-        if (!block)
-            return 0;
-        cache->block = block;
-        cache->order = order;
-        /* leggauss' nodes x and weights go where w will be; each pair is read before it is
-         * overwritten with the two half-interval weights */
-        gauss_legendre(order, block + 2 * order, block + 3 * order);
-        for (i = 0; i < order; i++) {
-            double x = block[2 * order + i], weight = block[3 * order + i];
-            block[i] = 0.25 * (x + 1.0);
-            block[order + i] = block[i] + 0.5;
-            block[2 * order + i] = block[3 * order + i] = 0.25 * weight;
-        }
+    int order = 64 + (int)ceil(max_rate), i, k;
+    double *block;
+    if (cache->order == order)
+        return 1;
+    block = realloc(cache->tau, (4 * (size_t)order + 2 * (size_t)order * (size_t)L) * sizeof *block);
+    if (!block)
+        return 0;
+    cache->order = order;
+    cache->count = 2 * order;
+    cache->tau = block;
+    cache->w = block + 2 * order;
+    cache->terms = block + 4 * order;
+    /* leggauss' nodes x and weights go where w will be; each pair is read before it is
+     * overwritten with the two half-interval weights */
+    gauss_legendre(order, cache->w, cache->w + order);
+    for (i = 0; i < order; i++) {
+        double x = cache->w[i], weight = cache->w[order + i];
+        cache->tau[i] = 0.25 * (x + 1.0);
+        cache->tau[order + i] = cache->tau[i] + 0.5;
+        cache->w[i] = cache->w[order + i] = 0.25 * weight;
     }
-    *tau = cache->block;
-    *w = cache->block + 2 * order;
-    return 2 * order;
+    for (k = 0; k < cache->count; k++)
+        for (i = 0; i < L; i++)
+            cache->terms[k * L + i] = term(alphas[i], cache->tau[k], 0);
+    return 1;
 }
 
 typedef struct {
@@ -151,6 +159,7 @@ typedef struct {
     double rho, x_f, F_peak, mass;
     double *scratch_coefficients;
     Nodes fit_nodes, spectral_nodes;
+    double *peak_terms; /* term_i at peak_abs' grid, (20 L + 401) * L */
     int failed; /* out of memory or a rank-deficient least-squares problem */
 } Design;
 
@@ -158,57 +167,48 @@ typedef struct {
 static int shape_coefficients(Design *d, double move_time, double *coefficients)
 {
     const int L = d->terms, n = d->frequencies;
-    double *tau, *w, *spectral_tau, *spectral_w, *matrix, *target, *basis, *re, *im;
+    const Nodes *fit = &d->fit_nodes, *spectral = &d->spectral_nodes;
+    double *matrix, *target, *re, *im;
     double max_omega = 0.0, root_rho = sqrt(d->rho);
-    int nodes, spectral_nodes, rows, i, j, k, ok;
+    int rows, i, j, k, ok;
 
-    nodes = half_interval_nodes(d->alphas[L - 1], &d->fit_nodes, &tau, &w);
-    if (!nodes)
-        return 0;
     for (k = 0; k < n; k++)
         max_omega = fmax(max_omega, fabs(d->band[k] * move_time));
-    spectral_nodes = half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), &d->spectral_nodes,
-                                         &spectral_tau, &spectral_w);
-    rows = nodes + 2 * n;
-    /* the least-squares matrix and target, then the terms at the spectral nodes and one
-     * frequency's transforms (real, imaginary) */
-    matrix = malloc(((size_t)rows * (size_t)(L + 1) + (size_t)spectral_nodes * (size_t)L
-                     + 2 * (size_t)L) * sizeof *matrix);
-    if (!spectral_nodes || !matrix) {
-        free(matrix);
+    if (!half_interval_nodes(d->alphas[L - 1], d->alphas, L, &d->fit_nodes)
+        || !half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), d->alphas, L, &d->spectral_nodes))
         return 0;
-    }
+    rows = fit->count + 2 * n;
+    /* the least-squares matrix and target, then one frequency's transforms (real, imaginary) */
+    matrix = malloc(((size_t)rows * (size_t)(L + 1) + 2 * (size_t)L) * sizeof *matrix);
+    if (!matrix)
+        return 0;
     target = matrix + (size_t)rows * (size_t)L;
-    basis = target + rows;
-    re = basis + (size_t)spectral_nodes * (size_t)L;
+    re = target + rows;
     im = re + L;
-    for (k = 0; k < nodes; k++) {
-        double root_w = sqrt(w[k]);
+    for (k = 0; k < fit->count; k++) {
+        double root_w = sqrt(fit->w[k]);
         for (i = 0; i < L; i++)
-            matrix[k * L + i] = root_w * term(d->alphas[i], tau[k], 0);
-        target[k] = root_w * (tau[k] < 0.5 ? 1.0 : -1.0);
+            matrix[k * L + i] = root_w * fit->terms[k * L + i];
+        target[k] = root_w * (fit->tau[k] < 0.5 ? 1.0 : -1.0);
     }
-    for (k = 0; k < spectral_nodes; k++)
-        for (i = 0; i < L; i++)
-            basis[k * L + i] = term(d->alphas[i], spectral_tau[k], 0);
     /* Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, as (phase * w) @ basis */
     for (j = 0; j < n; j++) {
         double omega = d->band[j] * move_time, weight = root_rho * omega;
         for (i = 0; i < L; i++)
             re[i] = im[i] = 0.0;
-        for (k = 0; k < spectral_nodes; k++) {
-            double phase = omega * spectral_tau[k];
-            double cosine = cos(phase) * spectral_w[k], sine = -sin(phase) * spectral_w[k];
+        for (k = 0; k < spectral->count; k++) {
+            double phase = omega * spectral->tau[k];
+            double cosine = cos(phase) * spectral->w[k], sine = -sin(phase) * spectral->w[k];
             for (i = 0; i < L; i++) {
-                re[i] += cosine * basis[k * L + i];
-                im[i] += sine * basis[k * L + i];
+                re[i] += cosine * spectral->terms[k * L + i];
+                im[i] += sine * spectral->terms[k * L + i];
             }
         }
         for (i = 0; i < L; i++) {
-            matrix[(nodes + j) * L + i] = weight * re[i];
-            matrix[(nodes + n + j) * L + i] = weight * im[i];
+            matrix[(fit->count + j) * L + i] = weight * re[i];
+            matrix[(fit->count + n + j) * L + i] = weight * im[i];
         }
-        target[nodes + j] = target[nodes + n + j] = 0.0;
+        target[fit->count + j] = target[fit->count + n + j] = 0.0;
     }
     ok = least_squares(rows, L, matrix, target, coefficients);
     free(matrix);
@@ -226,26 +226,41 @@ static double negative_abs_force(double tau, void *data)
     return -fabs(series(p->alphas, p->coefficients, p->terms, tau, 0));
 }
 
-/* _peak_abs: max over [0, 1] of |sum B_i term_i|, a dense grid refined by fminbound */
-static double peak_abs(const double *alphas, const double *coefficients, int terms)
+/* _peak_abs: max over [0, 1] of |sum B_i term_i|, a dense grid refined by fminbound; 0 when
+ * out of memory */
+static int peak_abs(Design *d, const double *coefficients, double *peak)
 {
-    int points = 20 * terms + 401, i, best = 0;
+    const int L = d->terms, points = 20 * L + 401;
     double step = 1.0 / (points - 1), best_value = -1.0, refined;
+    int i, k, best = 0;
     Profile profile;
-    for (i = 0; i < points; i++) {
-        double tau = i == points - 1 ? 1.0 : i * step + 0.0; /* np.linspace's grid */
-        double value = fabs(series(alphas, coefficients, terms, tau, 0));
-        if (value > best_value) {
-            best_value = value;
-            best = i;
+    if (!d->peak_terms) { /* the grid's terms, the same for every move time */
+        d->peak_terms = malloc((size_t)points * (size_t)L * sizeof *d->peak_terms);
+        if (!d->peak_terms)
+            return 0;
+        for (k = 0; k < points; k++) {
+            double tau = k == points - 1 ? 1.0 : k * step + 0.0; /* np.linspace's grid */
+            for (i = 0; i < L; i++)
+                d->peak_terms[k * L + i] = term(d->alphas[i], tau, 0);
         }
     }
-    profile.alphas = alphas;
+    for (k = 0; k < points; k++) {
+        double sum = 0.0, value;
+        for (i = 0; i < L; i++)
+            sum += d->peak_terms[k * L + i] * coefficients[i];
+        value = fabs(sum);
+        if (value > best_value) {
+            best_value = value;
+            best = k;
+        }
+    }
+    profile.alphas = d->alphas;
     profile.coefficients = coefficients;
-    profile.terms = terms;
+    profile.terms = L;
     fminbound(negative_abs_force, &profile, best > 0 ? (best - 1) * step + 0.0 : 0.0,
               best + 1 < points - 1 ? (best + 1) * step + 0.0 : 1.0, 1e-12, &refined);
-    return fmax(best_value, -refined);
+    *peak = fmax(best_value, -refined);
+    return 1;
 }
 
 /* normalised(T): peak-normalised coefficients and the travel factor int_0^1 (1 - tau) f dtau */
@@ -253,9 +268,8 @@ static int normalised(Design *d, double move_time, double *coefficients, double 
 {
     double peak;
     int i;
-    if (!shape_coefficients(d, move_time, coefficients))
+    if (!shape_coefficients(d, move_time, coefficients) || !peak_abs(d, coefficients, &peak))
         return 0;
-    peak = peak_abs(d->alphas, coefficients, d->terms);
     for (i = 0; i < d->terms; i++)
         coefficients[i] /= peak;
     *factor = series(d->alphas, coefficients, d->terms, 1.0, 2);
@@ -410,8 +424,9 @@ int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, 
     d.mass = mass;
     d.scratch_coefficients = scratch;
     ok = move_time_search(instance, &d, coefficients, move_time);
-    free(d.fit_nodes.block);
-    free(d.spectral_nodes.block);
+    free(d.fit_nodes.tau);
+    free(d.spectral_nodes.tau);
+    free(d.peak_terms);
     return ok;
 }
 
@@ -457,14 +472,42 @@ static void publish(Model *p, double time, double spacing)
     evaluate(p, time);
 }
 
+/* whether the design in p was made for p's parameters: entering and leaving initialisation
+ * both prepare, and a shaped design costs milliseconds */
+static int designed_for_parameters(const Model *p)
+{
+    const double now[6] = {p->omega_0, p->gamma, p->rho, p->x_f, p->F_peak, p->mass};
+    int i;
+    if (!p->designed || p->designed_shaped != p->shaped || p->designed_n != p->n
+        || p->designed_n_terms != p->n_terms)
+        return 0;
+    for (i = 0; i < 6; i++)
+        if (now[i] != p->designed_for[i])
+            return 0;
+    return 1;
+}
+
 static int prepare(Model *p)
 {
-    if (p->shaped) {
-        if (!shaped_design(p->instance, p->n_terms, p->n, p->omega_0, p->gamma, p->rho, p->x_f,
-                           p->F_peak, p->mass, p->alphas, p->coefficients, &p->move_time))
-            return 0;
-    } else {
-        p->move_time = 2.0 * sqrt(p->x_f * p->mass / p->F_peak);
+    if (!designed_for_parameters(p)) {
+        p->designed = 0;
+        if (p->shaped) {
+            if (!shaped_design(p->instance, p->n_terms, p->n, p->omega_0, p->gamma, p->rho, p->x_f,
+                               p->F_peak, p->mass, p->alphas, p->coefficients, &p->move_time))
+                return 0;
+        } else {
+            p->move_time = 2.0 * sqrt(p->x_f * p->mass / p->F_peak);
+        }
+        p->designed = 1;
+        p->designed_shaped = p->shaped;
+        p->designed_n = p->n;
+        p->designed_n_terms = p->n_terms;
+        p->designed_for[0] = p->omega_0;
+        p->designed_for[1] = p->gamma;
+        p->designed_for[2] = p->rho;
+        p->designed_for[3] = p->x_f;
+        p->designed_for[4] = p->F_peak;
+        p->designed_for[5] = p->mass;
     }
     p->grid_spacing = 0.0; /* a new design starts a new grid */
     publish(p, p->start_time, FIRST_SPACING);
