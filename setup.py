@@ -4,8 +4,9 @@
   ``cosim/fmus/``, where ``cosim.fmu_folder`` finds them after ``pip install``. A wheel built
   without them would install a ``cosim`` that cannot run, so the build stops instead. An
   editable install (``pip install -e .``) copies nothing: it uses the source tree's fmus/.
-- The FMUs hold a Linux x86-64 library built for this Python version, so the wheel is tagged
-  for this interpreter and platform (e.g. cp311-cp311-linux_x86_64), not py3-none-any.
+- The master's stepping loop is a C extension, ``cosim._stepping`` (pysrc/cosim/_stepping.c);
+  with it and the FMUs' Linux x86-64 libraries built for this Python version, the wheel is
+  tagged for this interpreter and platform (e.g. cp311-cp311-linux_x86_64).
 """
 from __future__ import annotations
 
@@ -13,9 +14,8 @@ import importlib.util
 import shutil
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
-from setuptools.dist import Distribution
 
 ROOT = Path(__file__).resolve().parent
 FMUS = ROOT / "fmus"
@@ -49,9 +49,5 @@ class BuildPyWithFmus(build_py):
             shutil.copy2(fmu, copy)
 
 
-class FmuDistribution(Distribution):
-    def has_ext_modules(self) -> bool:
-        return True  # platform-specific wheel tags: see the module docstring
-
-
-setup(cmdclass={"build_py": BuildPyWithFmus}, distclass=FmuDistribution)
+setup(cmdclass={"build_py": BuildPyWithFmus},
+      ext_modules=[Extension("cosim._stepping", ["pysrc/cosim/_stepping.c"])])

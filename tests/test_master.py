@@ -293,8 +293,16 @@ print("the run was not interrupted", flush=True)
 """
 
 
-def test_sigterm_frees_every_instance_and_removes_the_unpacked_fmus(fmu_dir, tmp_path):
-    probe = subprocess.Popen([sys.executable, "-c", SIGTERM_PROBE, str(fmu_dir), str(tmp_path / "x1.csv")],
+@pytest.mark.parametrize("flavour, stop_signal, returncode", [
+    ("python", signal.SIGTERM, 143),
+    # a native FMU runs no Python: the stepping loop itself looks for pending signals
+    ("native", signal.SIGTERM, 143),
+    ("native", signal.SIGINT, -signal.SIGINT),  # an uncaught KeyboardInterrupt, after the cleanup
+])
+def test_a_signal_frees_every_instance_and_removes_the_unpacked_fmus(fmu_dir, tmp_path, flavour, stop_signal,
+                                                                     returncode):
+    fmus = fmu_dir / "native" if flavour == "native" else fmu_dir
+    probe = subprocess.Popen([sys.executable, "-c", SIGTERM_PROBE, str(fmus), str(tmp_path / "x1.csv")],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         lines = [probe.stdout.readline() for _ in range(4)]  # three freed, then the folder
@@ -304,14 +312,44 @@ def test_sigterm_frees_every_instance_and_removes_the_unpacked_fmus(fmu_dir, tmp
         while not (tmp_path / "x1.csv").exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.3)  # inside the stepping loop
-        probe.send_signal(signal.SIGTERM)
+        probe.send_signal(stop_signal)
         out, err = probe.communicate(timeout=30)
     finally:
         probe.kill()
-    assert probe.returncode == 143, err  # the exit status of SIGTERM, not a crash
+    assert probe.returncode == returncode, err  # the signal's exit status, not a crash
     assert sorted(out.split("\n")[:3]) == ["freed ctrl True", "freed plant True", "freed ref True"]
     assert "the run was not interrupted" not in out
     assert not unpacked.exists()
+
+
+def test_a_run_streamed_in_many_blocks_equals_the_run_kept_in_memory(fmu_dir, tmp_path):
+    system = rc_loop(fmu_dir / "native")
+    kept = simulate(system, 10.0)  # 10001 rows: three blocks of the stream, the last one partial
+    simulate(system, 10.0, sink=tmp_path / "rows.csv")
+    on_disk = np.loadtxt(tmp_path / "rows.csv", delimiter=",", skiprows=1)
+    assert on_disk.shape == (10001, 1 + len(kept.names))
+    np.testing.assert_array_equal(on_disk[:, 0], kept.time)
+    np.testing.assert_array_equal(on_disk[:, 1:], kept.values)
+
+
+def test_timing_counts_every_call_and_the_seconds_inside_them(fmu_dir):
+    import cosim.master as master
+
+    system, steps = rc_loop(fmu_dir), 200
+    timed = simulate(system, steps * system.step, timing=True).timing
+    instances = {name: master.Instance(name, component.fmu) for name, component in system.components.items()}
+    try:
+        plan, _ = master._plan(system, instances, "ordered", None)
+    finally:
+        for instance in instances.values():
+            instance.close()
+    # every transfer at each of the 201 points, every component's doStep after all but the last
+    assert timed["fmu_calls"] == (steps + 1) * len(plan) + steps * len(system.components)
+    assert set(timed["calls"]) == {f"{name}.{kind}" for name in system.components
+                                   for kind in ("get", "set", "doStep")}
+    assert all(seconds > 0 for key, seconds in timed["calls"].items() if not key.startswith("ref.set"))
+    assert timed["calls"]["ref.set"] == 0.0  # the reference has no inputs
+    assert sum(timed["calls"].values()) < timed["wall_s"]
 
 
 def test_an_output_that_overflows_is_refused_naming_it_not_returned(fmu_dir, tmp_path):

@@ -6,9 +6,15 @@ the remaining inputs and steps every component from t_k to t_k + h. A loop of ze
 plants and discrete controllers therefore equals, sample for sample, the same discrete loop
 written directly in numpy.
 
+The plan (which call at which point, from which slots) is made here in Python; the stepping loop
+that carries it out is C (``cosim._stepping``, pysrc/cosim/_stepping.c): it calls each FMU's
+fmi2GetReal, fmi2SetReal and fmi2DoStep directly, a few nanoseconds per call where a loop in
+Python pays a quarter of a microsecond for ctypes alone.
+
 Every instance is terminated and freed on every way out of ``simulate``: normal return, an FMU
 error, a Python exception, Ctrl-C, SIGTERM. The FMUs are unpacked into a folder private to the
-process (``tempfile.mkdtemp``), removed at exit, SIGTERM included.
+process (``tempfile.mkdtemp``), removed at exit, SIGTERM included; each FMU's library is loaded
+once per process and stays loaded.
 """
 from __future__ import annotations
 
@@ -27,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import printLogMessage
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2True
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.logging import addLoggerProxy
 
+from . import _stepping
 from .system import (Port, System, WiringError, evaluation_order, model_description,
                      resolved_connections, unpack)
 
@@ -130,6 +137,27 @@ class _Extracted:
 
 _EXTRACTED = _Extracted()
 
+
+class _Libraries:
+    """FMU binaries loaded once per process and kept loaded, as FMI tools keep them: every
+    instance of an FMU, in every run, is made from the one library (fmpy's ``FMU2Slave``: the
+    library and its table of FMI functions). Loading costs about a millisecond, mostly fmpy
+    building that table, which is more than a whole run of a loop FMU; the instances, not the
+    library, carry a run's state, and each is freed at the end of its run."""
+
+    def __init__(self):
+        self._loaded: dict[tuple[Path, str], FMU2Slave] = {}
+
+    def library(self, unzipped: Path, description) -> FMU2Slave:
+        key = (unzipped, description.guid)
+        if key not in self._loaded:
+            self._loaded[key] = FMU2Slave(guid=description.guid, unzipDirectory=str(unzipped),
+                                          modelIdentifier=description.coSimulation.modelIdentifier)
+        return self._loaded[key]
+
+
+_LIBRARIES = _Libraries()
+
 # fmpy's logger proxy (which formats the variadic message) forwards to ONE Python logger, the
 # last one registered, for every FMU of the process. So one dispatcher lives as long as the
 # process and hands each message to the instance it belongs to (by componentEnvironment);
@@ -168,9 +196,7 @@ class Instance:
         self._callbacks.componentEnvironment = self._environment
         addLoggerProxy(ctypes.byref(self._callbacks))
         try:
-            self._fmu = FMU2Slave(guid=self.description.guid, unzipDirectory=str(unzipped),
-                                  modelIdentifier=self.description.coSimulation.modelIdentifier,
-                                  instanceName=name)
+            self._fmu = _LIBRARIES.library(unzipped, self.description)
         except Exception as error:  # fmpy: a bare Exception for a missing binary, OSError from dlopen
             _LOGGING_INSTANCES.pop(self._environment, None)
             raise WiringError(f"{name}: FMU file {fmu}: its binary cannot be loaded ({error})") from None
@@ -178,19 +204,10 @@ class Instance:
         self.component = None
         self.initialized = False
 
-    def hot_call(self, name: str):
-        """The C function ``name`` (fmi2GetReal, fmi2SetReal or fmi2DoStep) for the stepping loop.
-
-        Called through ``ctypes.PyDLL`` on the library fmpy loaded: a ``CDLL`` call releases the
-        GIL and every Python FMU takes it straight back, a cost paid thousands of times per
-        simulated second for nothing in a master that runs in one thread. The get and set calls
-        take ctypes objects made once (no per-call argument conversion).
-        """
-        function = getattr(ctypes.PyDLL(self._fmu.dll._name, handle=self._fmu.dll._handle), name)
-        function.restype = ctypes.c_int
-        if name == "fmi2DoStep":
-            function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
-        return function
+    def address(self, name: str) -> int:
+        """The address of the C function ``name`` (fmi2GetReal, fmi2SetReal or fmi2DoStep), which
+        the stepping loop (``cosim._stepping``) calls directly."""
+        return ctypes.cast(getattr(self._fmu.dll, name), ctypes.c_void_p).value
 
     def check(self, call: str, status: int) -> None:
         if status > 1:
@@ -232,46 +249,93 @@ class Instance:
                 self._raw["fmi2Terminate"](self.component)
             self._raw["fmi2FreeInstance"](self.component)
             self.component = None
-        self._fmu.freeLibrary()
         _LOGGING_INSTANCES.pop(self._environment, None)
 
 
-class _Transfer:
-    """One fmi2GetReal or fmi2SetReal call on a block of variables, its arguments made once.
+class _Call(ctypes.Structure):
+    """One FMU call of the stepping loop; mirrors ``Call`` in _stepping.c."""
+
+    _fields_ = [("kind", ctypes.c_int), ("count", ctypes.c_int), ("function", ctypes.c_void_p),
+                ("component", ctypes.c_void_p), ("vrs", ctypes.c_void_p), ("buffer", ctypes.c_void_p),
+                ("sources", ctypes.c_void_p), ("factors", ctypes.c_void_p), ("offsets", ctypes.c_void_p),
+                ("step", ctypes.c_double), ("seconds", ctypes.c_double)]
+
+
+class _Plan(ctypes.Structure):
+    """The run handed to ``_stepping.run``; mirrors ``Plan`` in _stepping.c."""
+
+    _fields_ = [("calls", ctypes.c_void_p), ("schedule", ctypes.c_void_p), ("phase_start", ctypes.c_void_p),
+                ("period", ctypes.c_longlong), ("start_time", ctypes.c_double), ("step", ctypes.c_double),
+                ("last", ctypes.c_longlong), ("values", ctypes.c_void_p), ("columns", ctypes.c_void_p),
+                ("column_count", ctypes.c_longlong), ("interval", ctypes.c_longlong), ("rows", ctypes.c_void_p),
+                ("row_capacity", ctypes.c_longlong), ("recorded", ctypes.c_longlong), ("with_time", ctypes.c_int),
+                ("timing", ctypes.c_int), ("calls_made", ctypes.c_longlong), ("status", ctypes.c_int),
+                ("failed_point", ctypes.c_longlong), ("failed_call", ctypes.c_int)]
+
+
+_GET, _SET, _DO_STEP, _RECORD = 0, 1, 2, -1
+if _stepping.layout() != (ctypes.sizeof(_Call), ctypes.sizeof(_Plan)):
+    raise ImportError(f"cosim._stepping was built for other structures {_stepping.layout()} than "
+                      "cosim.master's; rebuild it: pip install -e .")
+
+
+class _Calls:
+    """The FMU calls of a run as C structures, and every array they point to (kept alive here).
 
     ``values`` is the master's buffer of every read output (by slot). A get writes straight into
-    its slots, which the plan makes consecutive; a set reads straight from them when its
-    sources' slots are consecutive, and otherwise from its own buffer, gathered before the call.
+    its slots, which the plan makes consecutive; a set sends straight from them when its
+    sources' slots are consecutive and untransformed, and otherwise from its own buffer, which
+    the loop fills first (factor * slot + offset for a ``System.transformations`` entry).
     """
 
-    def __init__(self, instance: Instance, call: str, names: list[str], slots: list[int],
-                 values: ctypes.Array, transformations: dict | None = None):
-        self.instance, self.call, self.names = instance, call, names
+    def __init__(self, values: ctypes.Array):
+        self.values = values
+        self.structures: list[_Call] = []
+        self.labels: list[tuple[Instance, str]] = []  # who and what, for an error message
+        self._alive: list = []
+
+    def _array(self, ctype, items) -> int:
+        array = (ctype * max(len(items), 1))(*items)
+        self._alive.append(array)
+        return ctypes.addressof(array)
+
+    def transfer(self, instance: Instance, call: str, names: list[str], slots: list[int],
+                 transformations: dict) -> int:
         n = len(names)
-        vrs = (ctypes.c_uint * n)(*(instance.variables[name].valueReference for name in names))
         consecutive = slots == list(range(slots[0], slots[0] + n))
         if call == "get" and not consecutive:
             raise AssertionError(f"the plan read {names} of {instance.name} into scattered slots")
-        transformed = [(transformations or {}).get(f"{instance.name}.{name}") for name in names]
+        transformed = [transformations.get(f"{instance.name}.{name}") for name in names]
+        structure = _Call(kind=_GET if call == "get" else _SET, count=n,
+                          function=instance.address("fmi2GetReal" if call == "get" else "fmi2SetReal"),
+                          component=instance.component,
+                          vrs=self._array(ctypes.c_uint, [instance.variables[name].valueReference
+                                                          for name in names]))
         if consecutive and not any(transformed):
-            buffer = (ctypes.c_double * n).from_buffer(values, slots[0] * ctypes.sizeof(ctypes.c_double))
-            self.gather = None
+            structure.buffer = ctypes.addressof(self.values) + slots[0] * ctypes.sizeof(ctypes.c_double)
         else:
-            buffer = (ctypes.c_double * n)()
-            gathered, sources, everything = np.frombuffer(buffer), np.array(slots), np.frombuffer(values)
+            structure.buffer = self._array(ctypes.c_double, [0.0] * n)
+            structure.sources = self._array(ctypes.c_longlong, slots)
             if any(transformed):
-                factors = np.array([t.factor if t else 1.0 for t in transformed])
-                offsets = np.array([t.offset if t else 0.0 for t in transformed])
+                structure.factors = self._array(ctypes.c_double, [t.factor if t else 1.0 for t in transformed])
+                structure.offsets = self._array(ctypes.c_double, [t.offset if t else 0.0 for t in transformed])
+        call_name = f"fmi2{call.capitalize()}Real({', '.join(names)})"
+        return self._add(structure, instance, call_name)
 
-                def gather():
-                    np.multiply(everything[sources], factors, out=gathered)
-                    np.add(gathered, offsets, out=gathered)
-            else:
-                def gather():
-                    gathered[:] = everything[sources]
-            self.gather = gather
-        self.function = instance.hot_call("fmi2GetReal" if call == "get" else "fmi2SetReal")
-        self.arguments = (ctypes.c_void_p(instance.component), vrs, ctypes.c_size_t(n), buffer)
+    def do_step(self, instance: Instance, step: float) -> int:
+        return self._add(_Call(kind=_DO_STEP, function=instance.address("fmi2DoStep"),
+                               component=instance.component, step=step), instance, "fmi2DoStep")
+
+    def _add(self, structure: _Call, instance: Instance, call_name: str) -> int:
+        self.structures.append(structure)
+        self.labels.append((instance, call_name))
+        return len(self.structures) - 1
+
+    def array(self) -> ctypes.Array:
+        """The calls, in one C array (the loop's copy: read each call's seconds from there)."""
+        array = (_Call * len(self.structures))(*self.structures)
+        self._alive.append(array)
+        return array
 
 
 def _plan(system: System, instances: dict[str, Instance], algorithm: str, record: list[str] | None):
@@ -488,28 +552,21 @@ def simulate(system: System, stop_time: float | None = None, start_time: float |
             instance.close()
 
 
-def _timed(function, seconds: dict, key: str):
-    def call(*args):
-        started = clock.perf_counter()
-        status = function(*args)
-        seconds[key] += clock.perf_counter() - started
-        return status
-    return call
-
-
 class _Recorder:
     """Rows kept in memory, or streamed to a CSV file in blocks; refused if not finite.
 
-    An output read as inf or NaN (an FMU whose output overflowed without failing its call) is a
-    SimulationError naming the output and the time, never part of a result: streamed blocks are
-    checked before they are written, the rows kept in memory when the run ends (``finish``).
+    The stepping loop writes the rows into ``rows`` (every row kept in memory, or one block of
+    a streamed run, each row then starting with its time). An output read as inf or NaN (an
+    FMU whose output overflowed without failing its call) is a SimulationError naming the
+    output and the time, never part of a result: streamed blocks are checked before they are
+    written, the rows kept in memory when the run ends (``finish``).
     """
 
     BLOCK = 4096
 
     def __init__(self, names: list[str], rows: int, sink: Path | None, time_of):
         self.names, self.sink, self.time_of = names, sink, time_of
-        self.count = 0
+        self.written = 0  # rows already in the file
         if sink is None:
             self.rows = np.empty((rows, len(names)))
         else:
@@ -517,16 +574,18 @@ class _Recorder:
             self.file = open(sink, "w")
             self.file.write(",".join(names) + "\n")
 
-    def add(self, t: float, row: np.ndarray) -> None:
-        if self.sink is None:
-            self.rows[self.count] = row
-        else:
-            self.rows[self.count % self.BLOCK, 0] = t
-            self.rows[self.count % self.BLOCK, 1:] = row
-            if self.count % self.BLOCK == self.BLOCK - 1:
-                self._check(self.rows, self.count - self.BLOCK + 1)
-                np.savetxt(self.file, self.rows, delimiter=",", fmt="%.17g")
-        self.count += 1
+    def filled(self, count: int) -> int:
+        """After the loop has filled ``count`` rows: how many rows the block now holds (a full
+        streamed block is written out and emptied)."""
+        if self.sink is None or count < self.BLOCK:
+            return count
+        self._write(self.rows)
+        return 0
+
+    def _write(self, rows: np.ndarray) -> None:
+        self._check(rows, self.written)
+        np.savetxt(self.file, rows, delimiter=",", fmt="%.17g")
+        self.written += len(rows)
 
     def _check(self, rows: np.ndarray, first: int) -> None:
         bad = np.argwhere(~np.isfinite(rows))
@@ -537,14 +596,12 @@ class _Recorder:
             raise SimulationError(component, f"fmi2GetReal({variable})", self.time_of(first + row), 3,
                                   [f"{name} = {rows[row, column]} is not finite"])
 
-    def finish(self) -> np.ndarray:
-        """Check the rows not yet checked and return those kept in memory."""
+    def finish(self, count: int) -> np.ndarray:
+        """Check the ``count`` rows not yet checked and return those kept in memory."""
         if self.sink is None:
-            self._check(self.rows[: self.count], 0)
-            return self.rows[: self.count]
-        remainder = self.rows[: self.count % self.BLOCK]
-        self._check(remainder, self.count - len(remainder))
-        np.savetxt(self.file, remainder, delimiter=",", fmt="%.17g")
+            self._check(self.rows[:count], 0)
+            return self.rows[:count]
+        self._write(self.rows[:count])
         return np.empty((0, len(self.names) - 1))
 
     def close(self) -> None:
@@ -556,57 +613,59 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
          output_interval, sink, rates, algorithm) -> Result:
     h = system.step
     buffer = (ctypes.c_double * max(len(names), 1))()
-    values = np.frombuffer(buffer)[: len(names)]
-    transfers = [_Transfer(instances[component], call, variables, slots, buffer,
-                           dict(system.transformations) if call == "set" else None)
-                 for call, component, variables, slots in steps]
     recorded_names = [names[i] for i in columns]
-    every_output = np.array_equal(columns, np.arange(len(names)))
+    rows = n_steps // output_interval + 1
     recorder = _Recorder(recorded_names if sink is None else ["time", *recorded_names],
-                         n_steps // output_interval + 1, None if sink is None else Path(sink),
+                         rows, None if sink is None else Path(sink),
                          lambda row: start_time + row * output_interval * h)
-    seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
-
-    def wrap(function, instance, kind):
-        return _timed(function, seconds, f"{instance.name}.{kind}") if timing else function
-
-    do_steps = {name: wrap(inst.hot_call("fmi2DoStep"), inst, "doStep") for name, inst in instances.items()}
-    calls = [wrap(t.function, t.instance, t.call) for t in transfers]
+    calls = _Calls(buffer)
+    transformations = dict(system.transformations)
+    transfers = [calls.transfer(instances[component], call, variables, slots,
+                                transformations if call == "set" else {})
+                 for call, component, variables, slots in steps]
+    advances = {name: calls.do_step(instance, rates[name] * h) for name, instance in instances.items()}
     # what runs at step k depends on k only through k mod the rates' least common multiple:
-    # one list per phase, so the loop asks no component whether it is due
+    # one schedule per phase (its exchanges, the recording, its advances), so the loop asks no
+    # component whether it is due
     period = math.lcm(*rates.values())
-    exchanges = [[(call, t.arguments, t.gather, t) for call, t in zip(calls, transfers)
-                  if phase % rates[t.instance.name] == 0] for phase in range(period)]
-    advances = [[(do_steps[name], ctypes.c_void_p(inst.component), rates[name] * h, inst)
-                 for name, inst in instances.items() if phase % rates[name] == 0]
-                for phase in range(period)]
+    schedule, phase_start = [], [0]
+    for phase in range(period):
+        schedule += [index for index, (_, component, _, _) in zip(transfers, steps)
+                     if phase % rates[component] == 0]
+        schedule.append(_RECORD)
+        schedule += [index for name, index in advances.items() if phase % rates[name] == 0]
+        phase_start.append(len(schedule))
+    call_array = calls.array()
+    column_slots = (ctypes.c_longlong * max(len(columns), 1))(*columns)
+    schedule_array = (ctypes.c_int * len(schedule))(*schedule)
+    phase_array = (ctypes.c_longlong * len(phase_start))(*phase_start)
+    plan = _Plan(calls=ctypes.addressof(call_array), schedule=ctypes.addressof(schedule_array),
+                 phase_start=ctypes.addressof(phase_array), period=period, start_time=start_time, step=h,
+                 last=n_steps, values=ctypes.addressof(buffer), columns=ctypes.addressof(column_slots),
+                 column_count=len(columns), interval=output_interval,
+                 rows=recorder.rows.ctypes.data, row_capacity=len(recorder.rows),
+                 with_time=sink is not None, timing=bool(timing))
     started = clock.perf_counter()
     try:
-        for k in range(n_steps + 1):
-            t = start_time + k * h
-            phase = k % period
-            for function, arguments, gather, transfer in exchanges[phase]:
-                if gather is not None:
-                    gather()
-                status = function(*arguments)
-                if status:
-                    transfer.instance.time = t
-                    transfer.instance.check(
-                        f"fmi2{transfer.call.capitalize()}Real({', '.join(transfer.names)})", status)
-            if k % output_interval == 0:
-                recorder.add(t, values if every_output else values[columns])
-            if k == n_steps:
-                break
-            for do_step, component, step, instance in advances[phase]:
-                status = do_step(component, t, step, fmi2True)
-                if status:
-                    instance.time = t
-                    instance.check("fmi2DoStep", status)
-        rows = recorder.finish()
+        k = 0
+        while k <= n_steps:
+            k = _stepping.run(ctypes.addressof(plan), k, n_steps + 1)
+            if plan.status:
+                instance, call_name = calls.labels[plan.failed_call]
+                instance.time = start_time + plan.failed_point * h
+                instance.check(call_name, plan.status)
+            plan.recorded = recorder.filled(plan.recorded)
+        table = recorder.finish(plan.recorded)
     finally:
         recorder.close()
     wall = clock.perf_counter() - started
     # streamed rows carry their own time column; keeping a time array would grow with the run
     time = start_time + h * np.arange(0, n_steps + 1, output_interval) if sink is None else np.empty(0)
-    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, **({"calls": seconds} if timing else {})}
-    return Result(time, recorded_names, rows, timing=info, path=None if sink is None else Path(sink))
+    info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, "fmu_calls": plan.calls_made}
+    if timing:
+        seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
+        for (instance, call_name), structure in zip(calls.labels, call_array):
+            kind = "doStep" if call_name == "fmi2DoStep" else call_name[4:7].lower()
+            seconds[f"{instance.name}.{kind}"] += structure.seconds
+        info["calls"] = seconds
+    return Result(time, recorded_names, table, timing=info, path=None if sink is None else Path(sink))
