@@ -8,7 +8,7 @@ Rows, each against its target:
      signals (the FMU loop records those; its time recording every output is in the note); the
      largest difference between the two is printed
   3. the master's own time (outside the FMUs' get/set/doStep calls) as a share of each loop's
-     stepping time (under 25 %): the master run with every FMU call replaced by a no-op, over
+     stepping time (under 25 %): the master run with every FMU call replaced by a C no-op, over
      the real run (``measure.master_share``; per-call timers, also printed, overstate it)
   4. a sweep of paper 000 (``cosim.sweep``) on 1 vs 2 local worker processes (1.8x on 2 cores)
   5. paper 002's SQP tuning (``ccc_tuning.tune``): wall time (under 10 s) and evaluations
@@ -17,10 +17,13 @@ Rows, each against its target:
   7. the native flavour (``cosim.fmu_folder.set_flavour("native")``, fmus/native/): each paper's
      loop of native single FMUs through our master vs the numpy loop (not slower), and the
      paper's native loop FMU at a 10 ms communication step, driven by our master (a System of
-     that one FMU) and by fmpy's simulate_fmu, vs the numpy loop over the same steps (10x faster)
-  8. what a master's FMU call costs: the ctypes floor (an fmi2GetReal of no values, the layer's
-     state check only, with the master's prebuilt ctypes arguments) and our master's stepping
-     time per fmi2 call over paper 000's loop of native FMUs, with its own Python share
+     that one FMU) and by fmpy's simulate_fmu, vs the numpy loop over the same steps (10x faster);
+     with fmpy's own cost of the run (every doStep and getReal a C no-op), the best any FMU
+     could reach through it
+  8. what a master's FMU call costs: the ctypes floor (an fmi2GetReal of no values from Python,
+     the layer's state check only: what a master stepping in Python pays at the least) and our
+     master's stepping time per fmi2 call over paper 000's loop of native FMUs (its stepping
+     loop is C, ``cosim._stepping``), with its own share
 Times are the best of ``--repeat`` runs (the FMU and numpy loops run in turn, so both see the same
 load; 3x as many for the short runs of rows 7 and 8), except the sweeps and the tuning (one run
 each).
@@ -38,12 +41,11 @@ import tempfile
 import time
 from dataclasses import asdict
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 from scipy.linalg import expm
 
-from measure import best_of, best_of_alternating, master_share
+from measure import best_of, best_of_alternating, fmpy_alone, master_share
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "models"))  # the shaped input's design, packed into ShapedReference
@@ -189,31 +191,16 @@ def _largest_difference(result, names, signals, every: int = 1) -> float:
                for name, signal in zip(names, signals, strict=True))
 
 
-def _calls_per_run(run) -> int:
-    """How many FMU calls (get, set, doStep) the master's stepping loop makes in run()."""
-    count = [0]
-    real_hot_call = master.Instance.hot_call
-
-    def counting(instance, name):
-        function = real_hot_call(instance, name)
-
-        def call(*arguments):
-            count[0] += 1
-            return function(*arguments)
-        return call
-
-    with mock.patch.object(master.Instance, "hot_call", counting):
-        run()
-    return count[0]
-
-
 def _ctypes_floor(calls: int = 200_000) -> float:
-    """Seconds per fmi2GetReal of no values on a native FMU, called as the master calls it."""
+    """Seconds per fmi2GetReal of no values on a native FMU called from Python through ctypes
+    (``ctypes.PyDLL``, arguments made once): what a master whose stepping loop is Python pays
+    per FMU call at the least."""
     instance = master.Instance("floor", fmu("TwoMassPlant"))
     try:
         instance.instantiate()
         instance.initialize(0.0, 1.0)
-        function = instance.hot_call("fmi2GetReal")
+        function = ctypes.PyDLL(instance._fmu.dll._name, handle=instance._fmu.dll._handle).fmi2GetReal
+        function.restype = ctypes.c_int
         arguments = (ctypes.c_void_p(instance.component), (ctypes.c_uint * 1)(0), ctypes.c_size_t(0),
                      (ctypes.c_double * 1)())
         best = math.inf
@@ -254,6 +241,8 @@ def native_flavour(repeat: int) -> list[tuple]:
         exposed = {source: output for output, source in
                    next(loop for loop in LOOPS if loop.name == loop_name).outputs.items()}
         loop_system = System({"loop": Component(loop_fmus[paper], {})}, [], step=LOOP_STEP_S)
+        # the process's first run of this FMU also loads its library (once per process)
+        first_s, _ = best_of(1, lambda: simulate(loop_system, steps * STEP_S))
         by_master_s, by_master, numpy_s, signals = best_of_alternating(
             repeat, lambda: simulate(loop_system, steps * STEP_S, record=[f"loop.{exposed[n]}" for n in names]),
             lambda: numpy_run(steps))
@@ -263,8 +252,9 @@ def native_flavour(repeat: int) -> list[tuple]:
         start_up_s, _ = best_of(repeat, lambda: simulate(loop_system, LOOP_STEP_S, record=recorded))
         rows.append((f"numpy loop / native loop FMU at 10 ms through our master, {label}", numpy_s / by_master_s,
                      ">= 10", numpy_s >= 10 * by_master_s,
-                     f"loop FMU {by_master_s * 1e3:.1f} ms, of which a run of one step (loading, initialising) "
-                     f"{start_up_s * 1e3:.1f} ms; numpy {numpy_s:.3f} s; largest difference every 10 ms "
+                     f"loop FMU {by_master_s * 1e3:.1f} ms, of which a run of one step (instantiating, "
+                     f"initialising) {start_up_s * 1e3:.1f} ms; the process's first run, which also loads the "
+                     f"library, {first_s * 1e3:.1f} ms; numpy {numpy_s:.3f} s; largest difference every 10 ms "
                      f"{difference:.2g}"))
         unzipped = extract(str(loop_fmus[paper]), tempfile.mkdtemp(prefix="bench_loop_"))
 
@@ -274,21 +264,24 @@ def native_flavour(repeat: int) -> list[tuple]:
         by_fmpy_s, _, numpy_s, _ = best_of_alternating(repeat, lambda: by_fmpy(steps * STEP_S),
                                                        lambda: numpy_run(steps))
         start_up_s, _ = best_of(repeat, lambda: by_fmpy(LOOP_STEP_S))
+        fmpy_alone_s = fmpy_alone(unzipped, steps * STEP_S, LOOP_STEP_S, repeat)
         rows.append((f"numpy loop / native loop FMU at 10 ms through fmpy simulate_fmu, {label}",
                      numpy_s / by_fmpy_s, ">= 10", numpy_s >= 10 * by_fmpy_s,
                      f"fmpy {by_fmpy_s * 1e3:.1f} ms, of which a run of one step {start_up_s * 1e3:.1f} ms "
-                     f"(recording every output, FMU extracted beforehand); numpy {numpy_s:.3f} s"))
+                     f"(recording every output, FMU extracted beforehand); numpy {numpy_s:.3f} s; fmpy's "
+                     f"own stepping alone (every doStep and getReal a C no-op) {fmpy_alone_s * 1e3:.1f} ms, "
+                     f"so no FMU could do better than {numpy_s / fmpy_alone_s:.1f}x through fmpy"))
     system, steps, _, names, _ = loops["000 repetitive"]
-    calls = _calls_per_run(lambda: simulate(system, steps * STEP_S, record=names))
     measured = master_share(lambda timing: simulate(system, steps * STEP_S, record=names, timing=timing), repeat)
-    rows.append(("ctypes floor: fmi2GetReal of no values on a native FMU, as the master calls it (us)",
-                 floor * 1e6, "-", None, "ctypes.PyDLL, the master's prebuilt ctypes arguments; the FMU does "
-                                         "only its state check"))
+    calls = measured["calls"]
+    rows.append(("ctypes floor: fmi2GetReal of no values on a native FMU, from Python through ctypes (us)",
+                 floor * 1e6, "-", None, "ctypes.PyDLL, arguments made once; the FMU does only its state check: "
+                                         "what a master stepping in Python pays per call at the least"))
     rows.append(("our master, stepping time per fmi2 call, 000 repetitive on native single FMUs (us)",
                  measured["real_s"] / calls * 1e6, "-", None,
-                 f"{calls} calls in {measured['real_s']:.3f} s; the master alone (every FMU call a Python no-op) "
-                 f"{measured['master_alone_s'] / calls * 1e6:.2f} us per call, the ctypes floor "
-                 f"{floor * 1e6:.2f} us, the rest the FMUs' own work"))
+                 f"{calls} calls in {measured['real_s']:.3f} s; the master alone (every FMU call a C no-op) "
+                 f"{measured['master_alone_s'] / calls * 1e6:.3f} us per call (its loop is C: cosim._stepping), "
+                 f"the rest the FMUs' own work"))
     return rows
 
 
