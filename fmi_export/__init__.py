@@ -250,7 +250,9 @@ def variable_table_header(model_description: bytes) -> str:
     """model_info.h for fmu_layer.h: identifier, GUID and the variable table of a modelDescription.
 
     Each variable also gets ``VR_<name>`` (its value reference) and, unless it is a String,
-    ``START_<name>`` (its start value, where it has one) for a native model's code. Bounds
+    ``START_<name>`` (its start value, where it has one) for a native model's code;
+    ``MODEL_HAS_REAL``, ``_INTEGER``, ``_BOOLEAN`` and ``_STRING`` are 1 for the types the model
+    has variables of, 0 for the others (the layer calls a back end's accessors of those only). Bounds
     come from the type element's min/max; ``<Annotations><Tool name="servo-fmu"><Bounds
     exclusiveMin="true"/>`` makes one exclusive. The order of the table is the modelDescription's.
     """
@@ -258,9 +260,10 @@ def variable_table_header(model_description: bytes) -> str:
     cosimulation = root.find("CoSimulation")
     if cosimulation is None:
         raise ValueError("the modelDescription has no CoSimulation element")
-    rows, names, starts = [], [], []
+    rows, names, starts, types = [], [], [], set()
     for variable in root.find("ModelVariables"):
         type_node = next(child for child in variable if child.tag in _TYPES)
+        types.add(type_node.tag)
         name = variable.get("name")
         rows.append(f"    {variable_initialiser(variable)},")
         if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
@@ -275,6 +278,7 @@ def variable_table_header(model_description: bytes) -> str:
         "#include \"fmu_layer.h\"",
         f'#define MODEL_IDENTIFIER "{_c_literal(identifier)}"',
         f'#define MODEL_GUID "{_c_literal(root.get("guid"))}"',
+        *(f"#define MODEL_HAS_{kind.upper()} {int(kind in types)}" for kind in _TYPES),
         "enum {", *names, "};", *starts,
         "static const Variable MODEL_VARIABLES[] = {", *rows, "};",
         "#define MODEL_N_VARIABLES (sizeof MODEL_VARIABLES / sizeof MODEL_VARIABLES[0])",

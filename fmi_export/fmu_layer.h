@@ -42,7 +42,9 @@ typedef struct {
     const char *unit;           /* "" when none */
 } Variable;
 
-/* model_info.h defines MODEL_IDENTIFIER, MODEL_GUID, MODEL_VARIABLES[], MODEL_N_VARIABLES. */
+/* model_info.h defines MODEL_IDENTIFIER, MODEL_GUID, MODEL_VARIABLES[], MODEL_N_VARIABLES and
+ * MODEL_HAS_REAL, MODEL_HAS_INTEGER, MODEL_HAS_BOOLEAN, MODEL_HAS_STRING: 1 for each type the model
+ * has variables of, else 0. */
 
 /* The instance of the layer a back end reports to. */
 typedef struct Instance Instance;
@@ -89,7 +91,10 @@ int state_append(StateBuffer *buffer, const void *bytes, size_t size);
  *   model_get_* / model_set_*
  *                        nvr values by value reference (all of that type, checked by the layer;
  *                        set values are inside their declared range). Setting a parameter in
- *                        initialisation mode re-derives what depends on it.
+ *                        initialisation mode re-derives what depends on it. A back end defines
+ *                        the accessors of the types its model has variables of and no others: the
+ *                        layer calls a type's accessors only under #if MODEL_HAS_<TYPE>. The
+ *                        Python back end, which runs any pythonfmu model, defines all of them.
  *   model_do_step        advance from time to time + h (h > 0, finite; time is the model's own).
  *   model_save_state     append the model's whole state (every number that a restored model needs
  *                        to continue exactly as this one would) to buffer.
@@ -102,6 +107,8 @@ void model_free(void *model);
 int model_setup_experiment(void *model, double start_time);
 int model_enter_initialization(void *model);
 int model_exit_initialization(void *model);
+/* Declared for every type: this header also serves files that see no model_info.h (the shared
+ * numerics, the Python back end), and a call of an accessor a back end lacks fails to link. */
 int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[]);
 int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[]);
 int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[]);

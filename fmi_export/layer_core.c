@@ -156,6 +156,46 @@ static const Variable *variable_of(unsigned int vr)
     return NULL;
 }
 
+/* The back end's accessors of the types the model has variables of (model_info.h's MODEL_HAS_<TYPE>):
+ * a back end defines no others, and check_references has refused any other type before these run. */
+static int back_end_get(Instance *inst, VariableType type, const unsigned int vr[], size_t nvr, void *values)
+{
+    switch (type) {
+#if MODEL_HAS_REAL
+    case VAR_REAL: return model_get_real(inst->model, vr, nvr, values);
+#endif
+#if MODEL_HAS_INTEGER
+    case VAR_INTEGER: return model_get_integer(inst->model, vr, nvr, values);
+#endif
+#if MODEL_HAS_BOOLEAN
+    case VAR_BOOLEAN: return model_get_boolean(inst->model, vr, nvr, values);
+#endif
+#if MODEL_HAS_STRING
+    case VAR_STRING: return model_get_string(inst->model, vr, nvr, values);
+#endif
+    default: return 0;
+    }
+}
+
+static int back_end_set(Instance *inst, VariableType type, const unsigned int vr[], size_t nvr, const void *values)
+{
+    switch (type) {
+#if MODEL_HAS_REAL
+    case VAR_REAL: return model_set_real(inst->model, vr, nvr, values);
+#endif
+#if MODEL_HAS_INTEGER
+    case VAR_INTEGER: return model_set_integer(inst->model, vr, nvr, values);
+#endif
+#if MODEL_HAS_BOOLEAN
+    case VAR_BOOLEAN: return model_set_boolean(inst->model, vr, nvr, values);
+#endif
+#if MODEL_HAS_STRING
+    case VAR_STRING: return model_set_string(inst->model, vr, nvr, values);
+#endif
+    default: return 0;
+    }
+}
+
 static int check_references(Instance *inst, const char *function, const unsigned int vr[], size_t nvr,
                             const void *values, VariableType type)
 {
@@ -264,7 +304,7 @@ static int check_outputs(Instance *inst, const char *function)
         }
     }
     if (n == 0) return LAYER_OK;
-    int result = model_get_real(inst->model, vrs, n, values);
+    int result = back_end_get(inst, VAR_REAL, vrs, n, values);
     if (result <= 0) return layer_model_status(inst, result);
     for (size_t k = 0; k < n; k++) {
         if (isfinite(values[k])) continue;
@@ -274,7 +314,7 @@ static int check_outputs(Instance *inst, const char *function)
             const Variable *p = &MODEL_VARIABLES[j];
             double x;
             if (p->type != VAR_REAL || p->causality != CAUSALITY_PARAMETER
-                || model_get_real(inst->model, &p->vr, 1, &x) <= 0) continue;
+                || back_end_get(inst, VAR_REAL, &p->vr, 1, &x) <= 0) continue;
             int written = snprintf(parameters + used, sizeof parameters - used, "%s%s = %g%s%s", used ? ", " : "",
                                    p->name, x, p->unit[0] ? " " : "", p->unit);
             if (written > 0) used += (size_t)written;
@@ -302,7 +342,7 @@ static int get_reals_and_time(Instance *inst, const unsigned int vr[], size_t nv
             values[i] = inst->time;
             continue;
         }
-        int result = model_get_real(inst->model, &vr[i], 1, &values[i]);
+        int result = back_end_get(inst, VAR_REAL, &vr[i], 1, &values[i]);
         if (result <= 0) return layer_model_status(inst, result);
     }
     return LAYER_OK;
@@ -314,12 +354,7 @@ int layer_get_values(Instance *inst, const char *function, VariableType type, co
     if (!check_references(inst, function, vr, nvr, values, type)) return LAYER_ERROR;
     if (nvr == 0) return LAYER_OK;
     if (type == VAR_REAL && names_independent(vr, nvr)) return get_reals_and_time(inst, vr, nvr, values);
-    switch (type) {
-    case VAR_REAL: return layer_model_status(inst, model_get_real(inst->model, vr, nvr, values));
-    case VAR_INTEGER: return layer_model_status(inst, model_get_integer(inst->model, vr, nvr, values));
-    case VAR_BOOLEAN: return layer_model_status(inst, model_get_boolean(inst->model, vr, nvr, values));
-    default: return layer_model_status(inst, model_get_string(inst->model, vr, nvr, values));
-    }
+    return layer_model_status(inst, back_end_get(inst, type, vr, nvr, values));
 }
 
 int layer_check_start_values(Instance *inst, const char *function, const unsigned int vr[], size_t nvr)
@@ -349,12 +384,7 @@ int layer_set_values(Instance *inst, const char *function, VariableType type, co
         }
     }
     if (nvr == 0) return LAYER_OK;
-    switch (type) {
-    case VAR_REAL: return layer_model_status(inst, model_set_real(inst->model, vr, nvr, values));
-    case VAR_INTEGER: return layer_model_status(inst, model_set_integer(inst->model, vr, nvr, values));
-    case VAR_BOOLEAN: return layer_model_status(inst, model_set_boolean(inst->model, vr, nvr, values));
-    default: return layer_model_status(inst, model_set_string(inst->model, vr, nvr, values));
-    }
+    return layer_model_status(inst, back_end_set(inst, type, vr, nvr, values));
 }
 
 /* ------------------------------------------------------------------------ */
