@@ -262,6 +262,14 @@ static int set_parameters(Loop *loop, VariableType type, const unsigned int vr[]
     return nvr > 0 && loop->initialising ? prepare(loop) : 1;
 }
 
+int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
+{
+    return set_parameters(model, VAR_REAL, vr, nvr, value, NULL);
+}
+
+/* The loop's Integer and Boolean parameters, read and set by accessors of the types it has only
+ * (fmu_layer.h). */
+#if MODEL_HAS_INTEGER || MODEL_HAS_BOOLEAN
 static int get_parameters(Loop *loop, VariableType type, const unsigned int vr[], size_t nvr, int value[])
 {
     size_t i;
@@ -273,12 +281,9 @@ static int get_parameters(Loop *loop, VariableType type, const unsigned int vr[]
     }
     return 1;
 }
+#endif
 
-int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
-{
-    return set_parameters(model, VAR_REAL, vr, nvr, value, NULL);
-}
-
+#if MODEL_HAS_INTEGER
 int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
 {
     return get_parameters(model, VAR_INTEGER, vr, nvr, value);
@@ -288,7 +293,9 @@ int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const in
 {
     return set_parameters(model, VAR_INTEGER, vr, nvr, NULL, value);
 }
+#endif
 
+#if MODEL_HAS_BOOLEAN
 int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
 {
     return get_parameters(model, VAR_BOOLEAN, vr, nvr, value);
@@ -298,18 +305,7 @@ int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const in
 {
     return set_parameters(model, VAR_BOOLEAN, vr, nvr, NULL, value);
 }
-
-int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
-{
-    (void)value;
-    return nvr > 0 ? no_variable(model, VAR_STRING, vr[0]) : 1;
-}
-
-int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
-{
-    (void)value;
-    return nvr > 0 ? no_variable(model, VAR_STRING, vr[0]) : 1;
-}
+#endif
 
 int model_do_step(void *model, double time, double h)
 {

@@ -246,48 +246,6 @@ int model_set_real(void *model, const unsigned int vr[], size_t nvr, const doubl
     return 1;
 }
 
-static int no_variable(void *model, const char *type, const unsigned int vr[], size_t nvr)
-{
-    if (nvr > 0) {
-        layer_log(((Model *)model)->instance, 3, "no %s variable has value reference %u", type, vr[0]);
-        return 0;
-    }
-    return 1;
-}
-
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    (void)value;
-    return no_variable(model, "Integer", vr, nvr);
-}
-
-int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    (void)value;
-    return no_variable(model, "Integer", vr, nvr);
-}
-int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    (void)value;
-    return no_variable(model, "Boolean", vr, nvr);
-}
-
-int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    (void)value;
-    return no_variable(model, "Boolean", vr, nvr);
-}
-int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
-{
-    (void)value;
-    return no_variable(model, "String", vr, nvr);
-}
-
-int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
-{
-    (void)value;
-    return no_variable(model, "String", vr, nvr);
-}
 int model_do_step(void *model, double time, double h)
 {
     Model *p = model;

@@ -19,26 +19,41 @@ static void check(int ok, const char *what)
     }
 }
 
+/* Through the accessors of the types the model has variables of: it defines no others. */
 static void set_and_get_all(void *model, int set)
 {
     size_t i;
     for (i = 0; i < MODEL_N_VARIABLES; i++) {
         const Variable *v = &MODEL_VARIABLES[i];
-        int settable = v->causality == CAUSALITY_INPUT || v->causality == CAUSALITY_PARAMETER;
-        if (v->type == VAR_REAL) {
+        int settable = set && (v->causality == CAUSALITY_INPUT || v->causality == CAUSALITY_PARAMETER);
+        switch (v->type) {
+        case VAR_REAL: {
             double value;
             check(model_get_real(model, &v->vr, 1, &value), v->name);
-            if (set && settable)
+            if (settable)
                 check(model_set_real(model, &v->vr, 1, &value), v->name);
-        } else if (v->type == VAR_INTEGER || v->type == VAR_BOOLEAN) {
+            break;
+        }
+#if MODEL_HAS_INTEGER
+        case VAR_INTEGER: {
             int value;
-            int (*get)(void *, const unsigned int[], size_t, int[]) =
-                v->type == VAR_INTEGER ? model_get_integer : model_get_boolean;
-            int (*put)(void *, const unsigned int[], size_t, const int[]) =
-                v->type == VAR_INTEGER ? model_set_integer : model_set_boolean;
-            check(get(model, &v->vr, 1, &value), v->name);
-            if (set && settable)
-                check(put(model, &v->vr, 1, &value), v->name);
+            check(model_get_integer(model, &v->vr, 1, &value), v->name);
+            if (settable)
+                check(model_set_integer(model, &v->vr, 1, &value), v->name);
+            break;
+        }
+#endif
+#if MODEL_HAS_BOOLEAN
+        case VAR_BOOLEAN: {
+            int value;
+            check(model_get_boolean(model, &v->vr, 1, &value), v->name);
+            if (settable)
+                check(model_set_boolean(model, &v->vr, 1, &value), v->name);
+            break;
+        }
+#endif
+        default: /* no native model has Strings */
+            break;
         }
     }
 }
