@@ -1,6 +1,7 @@
 """The master: feedthrough ordering equals the discrete loop in numpy; wiring errors; cleanup."""
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -366,3 +367,46 @@ def test_an_output_that_overflows_is_refused_naming_it_not_returned(fmu_dir, tmp
         simulate(system, 0.5)
     with pytest.raises(SimulationError, match=r"output u = inf at t = 0.1\d* is not finite"):
         simulate(system, 0.5, sink=tmp_path / "rows.csv")
+
+
+ADDRESS_SANITIZER_PROBE = """
+import importlib.util, sys, tempfile
+from pathlib import Path
+spec = importlib.util.spec_from_file_location("cosim._stepping", sys.argv[1])
+stepping = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(stepping)
+sys.modules["cosim._stepping"] = stepping  # the master imports this build, not the installed one
+from cosim.master import simulate
+from cosim.system import Component, LinearTransformation, System
+for fmus in (Path(sys.argv[2]), Path(sys.argv[2]) / "native"):
+    system = System({"ref": Component(fmus / "PeriodicReference.fmu", rate=3),
+                     "ctrl": Component(fmus / "RepetitiveController.fmu"),
+                     "plant": Component(fmus / "TwoMassPlant.fmu")},
+                    [("ref.r", "ctrl.r"), ("plant.x1", "ctrl.y"), ("ctrl.u", "plant.u")],
+                    transformations={"ctrl.r": LinearTransformation(1.0, 1e-3)})
+    kept = simulate(system, 10.0)
+    simulate(system, 10.0, sink=Path(tempfile.mkdtemp()) / "rows.csv", output_interval=3)
+    timed = simulate(system, 10.0, timing=True, record=["plant.x1"], algorithm="jacobi")
+    print(fmus.name, kept.values.shape, timed.timing["fmu_calls"], flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_the_stepping_loop_runs_clean_under_the_address_sanitizer(fmu_dir, tmp_path):
+    # every path of the C loop: rates (phases), a transformation and a scattered set (gathered
+    # sources), rows kept and streamed in blocks, timers, both algorithms, Python and native FMUs
+    import sysconfig
+
+    import cosim
+
+    library = tmp_path / f"_stepping{sysconfig.get_config_var('EXT_SUFFIX')}"
+    subprocess.run(["gcc", "-O1", "-g", "-fsanitize=address", "-fno-omit-frame-pointer", "-shared", "-fPIC",
+                    "-I", sysconfig.get_paths()["include"], str(Path(cosim.__file__).parent / "_stepping.c"),
+                    "-o", str(library)], check=True)
+    runtime = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True,
+                             check=True).stdout.strip()
+    done = subprocess.run([sys.executable, "-c", ADDRESS_SANITIZER_PROBE, str(library), str(fmu_dir)],
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "LD_PRELOAD": runtime, "ASAN_OPTIONS": "detect_leaks=0:exitcode=99"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split("\n")[:2] == ["fmus (10001, 8) 66672", "native (10001, 8) 66672"], done.stdout
