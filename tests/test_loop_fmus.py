@@ -194,3 +194,17 @@ def test_building_again_is_skipped_until_an_input_changes(fmu_dir, tmp_path):
         archive.comment = b"changed"
     build_loop_fmus(directory)
     assert all(path.stat().st_mtime_ns != built[path] for path in first)
+
+
+def test_a_system_with_transformations_is_not_packed_into_a_loop_fmu(fmu_dir):
+    from dataclasses import replace
+
+    from cosim.loop_fmus import LoopFMU, loop_module
+    from cosim.system import LinearTransformation
+
+    loop = LOOPS[0]
+    transformed = replace(loop.system(), transformations={"ctrl.r": LinearTransformation(1000.0)})
+    with pytest.raises(ValueError, match=r"loop RepetitiveLoop: its system transforms ctrl\.r"):
+        loop_module(LoopFMU(loop.name, loop.description, lambda: transformed, loop.outputs, loop.stop_time), {})
+    # the master's copy of a system over other FMU files keeps its transformations
+    assert with_fmu_dir(transformed, fmu_dir).transformations == transformed.transformations

@@ -17,6 +17,7 @@ machine, checks and saved states like any other FMU of the package.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import shutil
@@ -89,10 +90,11 @@ LOOP_FMU_FILES = tuple(f"{loop.name}.fmu" for loop in LOOPS)
 
 
 def with_fmu_dir(system: System, fmu_dir: Path) -> System:
-    """The system with every component's FMU taken from fmu_dir (same file names)."""
+    """The system with every component's FMU taken from fmu_dir (same file names); connections,
+    transformations, step and experiment unchanged."""
     components = {name: Component(Path(fmu_dir) / Path(c.fmu).name, c.parameters, c.rate)
                   for name, c in system.components.items()}
-    return System(components, list(system.connections), system.step)
+    return dataclasses.replace(system, components=components)
 
 
 def ordered_connections(system: System) -> list[tuple[str, str]]:
@@ -120,6 +122,11 @@ def _models():
 def loop_module(loop: LoopFMU, scripts: dict[str, Path]) -> str:
     """The Python source of the loop's model: a ClosedLoop subclass with its System compiled in."""
     system = loop.system()
+    if system.transformations:
+        # the loop passes every connection's value unchanged (ClosedLoop, closed_loop.c)
+        raise ValueError(f"loop {loop.name}: its system transforms {', '.join(sorted(system.transformations))}; "
+                         "loop FMUs pass connections unchanged, so a system with transformations "
+                         "cannot be packed into one")
     classes = {}
     for name, component in system.components.items():
         if component.rate != 1:
