@@ -51,18 +51,23 @@ typedef struct {
 /* --- eq. 10 and its integrals ------------------------------------------------------------- */
 
 /* term_i(tau) of eq. 10 (order 0) or its first or second integral from 0 (orders 1, 2), as
- * shaped_input._terms writes them. */
+ * shaped_input._terms writes them, from sin(a t) and cos(a t) and, for order 2, t^3: the profile
+ * forms all three orders of a term from one sine and cosine. */
+static double term_of(double a, double t, double sine, double cosine, double cube, int order)
+{
+    double body;
+    if (order == 0)
+        body = a * (0.5 - t) + sine - 0.5 * a * cosine;
+    else if (order == 1)
+        body = a * (0.5 * t - 0.5 * (t * t)) + (1.0 - cosine) / a - 0.5 * sine;
+    else
+        body = a * ((t * t) / 4.0 - cube / 6.0) + t / a - sine / (a * a) + (cosine - 1.0) / (2.0 * a);
+    return body / (a * a);
+}
+
 static double term(double a, double t, int order)
 {
-    double at = a * t, body;
-    if (order == 0)
-        body = a * (0.5 - t) + sin(at) - 0.5 * a * cos(at);
-    else if (order == 1)
-        body = a * (0.5 * t - 0.5 * (t * t)) + (1.0 - cos(at)) / a - 0.5 * sin(at);
-    else
-        body = a * ((t * t) / 4.0 - pow(t, 3.0) / 6.0) + t / a - sin(at) / (a * a)
-             + (cos(at) - 1.0) / (2.0 * a);
-    return body / (a * a);
+    return term_of(a, t, sin(a * t), cos(a * t), order == 2 ? pow(t, 3.0) : 0.0, order);
 }
 
 static double series(const double *alphas, const double *coefficients, int count, double tau,
@@ -75,21 +80,18 @@ static double series(const double *alphas, const double *coefficients, int count
     return sum;
 }
 
-/* series() of orders 0, 1 and 2 at one tau, each sum as series() forms it, with one sine and
- * cosine per term (the profile's three outputs at every step). */
+/* series() of orders 0, 1 and 2 at one tau, each sum as series() forms it (the profile's three
+ * outputs at every step). */
 static void series3(const double *alphas, const double *coefficients, int count, double tau,
                     double *force, double *velocity, double *position)
 {
-    double square = tau * tau, cube = pow(tau, 3.0), sum0 = 0.0, sum1 = 0.0, sum2 = 0.0;
+    double cube = pow(tau, 3.0), sum0 = 0.0, sum1 = 0.0, sum2 = 0.0;
     int i;
     for (i = 0; i < count; i++) {
-        double a = alphas[i], at = a * tau, sine = sin(at), cosine = cos(at), a2 = a * a;
-        double body0 = a * (0.5 - tau) + sine - 0.5 * a * cosine;
-        double body1 = a * (0.5 * tau - 0.5 * square) + (1.0 - cosine) / a - 0.5 * sine;
-        double body2 = a * (square / 4.0 - cube / 6.0) + tau / a - sine / a2 + (cosine - 1.0) / (2.0 * a);
-        sum0 += body0 / a2 * coefficients[i];
-        sum1 += body1 / a2 * coefficients[i];
-        sum2 += body2 / a2 * coefficients[i];
+        double a = alphas[i], sine = sin(a * tau), cosine = cos(a * tau);
+        sum0 += term_of(a, tau, sine, cosine, cube, 0) * coefficients[i];
+        sum1 += term_of(a, tau, sine, cosine, cube, 1) * coefficients[i];
+        sum2 += term_of(a, tau, sine, cosine, cube, 2) * coefficients[i];
     }
     *force = sum0;
     *velocity = sum1;
