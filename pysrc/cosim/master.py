@@ -291,7 +291,7 @@ class _Calls:
     def __init__(self, values: ctypes.Array):
         self.values = values
         self.structures: list[_Call] = []
-        self.labels: list[tuple[Instance, str]] = []  # who and what, for an error message
+        self.labels: list[tuple[Instance, str, str]] = []  # who, get/set/doStep, the call named in an error
         self._alive: list = []
 
     def _array(self, ctype, items) -> int:
@@ -319,16 +319,15 @@ class _Calls:
             if any(transformed):
                 structure.factors = self._array(ctypes.c_double, [t.factor if t else 1.0 for t in transformed])
                 structure.offsets = self._array(ctypes.c_double, [t.offset if t else 0.0 for t in transformed])
-        call_name = f"fmi2{call.capitalize()}Real({', '.join(names)})"
-        return self._add(structure, instance, call_name)
+        return self._add(structure, instance, call, f"fmi2{call.capitalize()}Real({', '.join(names)})")
 
     def do_step(self, instance: Instance, step: float) -> int:
         return self._add(_Call(kind=_DO_STEP, function=instance.address("fmi2DoStep"),
-                               component=instance.component, step=step), instance, "fmi2DoStep")
+                               component=instance.component, step=step), instance, "doStep", "fmi2DoStep")
 
-    def _add(self, structure: _Call, instance: Instance, call_name: str) -> int:
+    def _add(self, structure: _Call, instance: Instance, kind: str, call_name: str) -> int:
         self.structures.append(structure)
-        self.labels.append((instance, call_name))
+        self.labels.append((instance, kind, call_name))
         return len(self.structures) - 1
 
     def array(self) -> ctypes.Array:
@@ -651,7 +650,7 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
         while k <= n_steps:
             k = _stepping.run(ctypes.addressof(plan), k, n_steps + 1)
             if plan.status:
-                instance, call_name = calls.labels[plan.failed_call]
+                instance, _, call_name = calls.labels[plan.failed_call]
                 instance.time = start_time + plan.failed_point * h
                 instance.check(call_name, plan.status)
             plan.recorded = recorder.filled(plan.recorded)
@@ -664,8 +663,7 @@ def _run(system, instances, steps, names, columns, n_steps, start_time, timing,
     info = {"wall_s": wall, "steps": n_steps, "algorithm": algorithm, "fmu_calls": plan.calls_made}
     if timing:
         seconds = {f"{name}.{kind}": 0.0 for name in instances for kind in ("get", "set", "doStep")}
-        for (instance, call_name), structure in zip(calls.labels, call_array):
-            kind = "doStep" if call_name == "fmi2DoStep" else call_name[4:7].lower()
+        for (instance, kind, _), structure in zip(calls.labels, call_array):
             seconds[f"{instance.name}.{kind}"] += structure.seconds
         info["calls"] = seconds
     return Result(time, recorded_names, table, timing=info, path=None if sink is None else Path(sink))
