@@ -63,18 +63,22 @@ static double largest_entry(int n, const double *v)
     return largest;
 }
 
-/* max(ceil(log2(ratio) / order), 0): the extra scaling the truncation error bound asks for.
- * A nilpotent matrix gives ratio 0, log2 -inf: no extra scaling. */
+#define MAX_SCALING 1100 /* squarings: 2^-1100 of any finite norm is below the smallest double */
+
+/* max(ceil(log2(ratio) / order), 0): the extra scaling the truncation error bound asks for, or
+ * MAX_SCALING + 1 when ratio is infinite or needs more (scipy's int() of it raises there). A
+ * nilpotent matrix gives ratio 0, log2 -inf: no extra scaling. */
 static int extra_scaling(double ratio, double order)
 {
     double steps = log2(ratio) / order;
-    return steps > 0.0 ? (int)ceil(steps) : 0;
+    return !(steps > 0.0) ? 0 : steps <= MAX_SCALING ? (int)ceil(steps) : MAX_SCALING + 1;
 }
 
 /* The Pade order m and scaling s for a; fills a2, a4, a6 and a8 (m = 9) as the orders need them
- * and scales a, a2, a4, a6 by 2^-s, 4^-s, 16^-s, 64^-s when s > 0. */
-static void pick_pade_structure(int n, double *a, double *a2, double *a4, double *a6, double *a8,
-                                int *m, int *s)
+ * and scales a, a2, a4, a6 by 2^-s, 4^-s, 16^-s, 64^-s when s > 0. 0 when a's norms are too large
+ * for any scaling (an infinite norm: scipy raises OverflowError there). */
+static int pick_pade_structure(int n, double *a, double *a2, double *a4, double *a6, double *a8,
+                               int *m, int *s)
 {
     static const double theta[5] = {1.495585217958292e-002, 2.539398330063230e-001,
                                     9.504178996162932e-001, 2.097847961257068e+000, 4.25};
@@ -105,12 +109,12 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     spin(n, abs_a, v, 6);
     if (eta0 < theta[0] && extra_scaling(largest_entry(n, v) / norm_a / coeff[0], 6) == 0) {
         *m = 3;
-        return;
+        return 1;
     }
     spin(n, abs_a, v, 4);
     if (eta0 < theta[1] && extra_scaling(largest_entry(n, v) / norm_a / coeff[1], 10) == 0) {
         *m = 5;
-        return;
+        return 1;
     }
     multiply(n, a4, a4, a8);
     d8 = pow(norm1(n, a8), 0.125);
@@ -118,12 +122,12 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     spin(n, abs_a, v, 4);
     if (eta2 < theta[2] && extra_scaling(largest_entry(n, v) / norm_a / coeff[2], 14) == 0) {
         *m = 7;
-        return;
+        return 1;
     }
     spin(n, abs_a, v, 4);
     if (eta2 < theta[3] && extra_scaling(largest_entry(n, v) / norm_a / coeff[3], 18) == 0) {
         *m = 9;
-        return;
+        return 1;
     }
 
     multiply(n, a4, a6, a10);
@@ -131,6 +135,8 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     eta3 = fmax(d8, d10);
     eta4 = fmin(eta2, eta3);
     *s = extra_scaling(eta4 / theta[4], 1.0);
+    if (*s > MAX_SCALING)
+        return 0;
     if (*s != 0) {
         double scale = pow(2.0, -*s);
         for (i = 0; i < n * n; i++)
@@ -142,6 +148,8 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     }
     spin(n, abs_a, v, 8);
     *s += extra_scaling(largest_entry(n, v) / norm_a / coeff[4], 26.0);
+    if (*s > MAX_SCALING)
+        return 0;
     *m = 13;
     if (*s != 0) {
         double s0 = pow(2.0, -*s), s1 = pow(4.0, -*s), s2 = pow(16.0, -*s), s3 = pow(64.0, -*s);
@@ -152,6 +160,7 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
             a6[i] *= s3;
         }
     }
+    return 1;
 }
 
 /* Solve (in place) lhs X = rhs for X (n x n), Gaussian elimination with partial pivoting. */
@@ -315,8 +324,7 @@ int expm_matrix(int n, const double *a, double *result)
     }
 
     memcpy(scaled, a, (size_t)(n * n) * sizeof *a);
-    pick_pade_structure(n, scaled, a2, a4, a6, a8, &m, &s);
-    if (!pade(n, m, scaled, a2, a4, a6, a8, result))
+    if (!pick_pade_structure(n, scaled, a2, a4, a6, a8, &m, &s) || !pade(n, m, scaled, a2, a4, a6, a8, result))
         return 0;
 
     if (s != 0 && (lower == 0 || upper == 0)) {
