@@ -41,7 +41,8 @@ HOST_PACKAGES = ("numpy", "scipy")
 """Packages every servo-fmu model imports; a host's Python must provide them."""
 
 _HERE = pathlib.Path(__file__).parent
-LAYER_SOURCES = (_HERE / "fmi2_layer.c", _HERE / "layer_core.c", _HERE / "layer_core.h", _HERE / "fmu_layer.h")
+LAYER_SOURCES = (_HERE / "fmi2_layer.c", _HERE / "layer_core.c", _HERE / "layer_core.h", _HERE / "layer_services.c",
+                 _HERE / "fmu_layer.h")
 _PYTHON_SOURCES = (_HERE / "python_model.c", _HERE / "bridge.py")
 _PLATFORM = "linux64"
 
@@ -76,7 +77,8 @@ def _compile_command(output: pathlib.Path, generated: pathlib.Path, python_versi
         f'-DFMI_EXPORT_REQUIRED_MODULES="{",".join(HOST_PACKAGES)}"',
         f'-DFMI_EXPORT_LIBPYTHON="{libpython_path()}"', "-DMODEL_NEEDS_RESOURCES=1",
         "-I", str(generated), "-I", str(_HERE), "-I", sysconfig.get_paths()["include"], "-I", str(fmi2_headers()),
-        str(_HERE / "fmi2_layer.c"), str(_HERE / "layer_core.c"), str(_HERE / "python_model.c"), "-o", str(output),
+        str(_HERE / "fmi2_layer.c"), str(_HERE / "layer_core.c"), str(_HERE / "layer_services.c"),
+        str(_HERE / "python_model.c"), "-o", str(output),
         "-pthread", "-ldl", "-lm", "-Wl,--no-undefined",  # proves no Python function is linked directly
     ]
 
@@ -246,41 +248,103 @@ def variable_initialiser(variable: ET.Element, name: str | None = None) -> str:
             f'"{_c_literal(type_node.get("unit", ""))}"}}')
 
 
-def variable_table_header(model_description: bytes) -> str:
+def internal_state(model_description: bytes) -> list[dict]:
+    """The model's declared internal state, from its modelDescription's servo-fmu annotation
+    (fmu_glue.State): each a dict of name, size (None, a whole number or a parameter's name),
+    index_of (None or a State's name)."""
+    root = ET.fromstring(model_description)
+    found = root.find(f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']/InternalState")
+    items = []
+    for item in [] if found is None else found:
+        size = item.get("size")
+        items.append({"name": item.get("name"), "index_of": item.get("indexOf"),
+                      "size": None if size is None else int(size) if size.isdigit() else size})
+    return items
+
+
+_C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "int"}
+
+
+def _native_tables(root: ET.Element) -> list[str]:
+    """The part of model_info.h only a native model's back end (table_model.c) reads: the structs
+    its variables and internal state live in, and where each one lives."""
+    description = ET.tostring(root)
+    index = {v.get("name"): i for i, v in enumerate(root.find("ModelVariables"))}
+    fields, slots = [], []
+    for variable in root.find("ModelVariables"):
+        type_node = next(child for child in variable if child.tag in _TYPES)
+        name = variable.get("name")
+        if variable.get("causality") == "independent":  # the layer's to answer
+            slots.append(f"    {{0, 0.0}}, /* {name} */")
+            continue
+        if type_node.tag not in _C_TYPES or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise ValueError(f"variable {name!r} ({type_node.tag}) has no place in a native model's ModelVariables")
+        start = type_node.get("start")
+        value = {"true": "1.0", "false": "0.0"}[start] if type_node.tag == "Boolean" else _c_double(start)
+        fields.append(f"    {_C_TYPES[type_node.tag]} {name}; /* {variable.get('causality')}"
+                      f"{', ' + type_node.get('unit') if type_node.get('unit') else ''} */")
+        slots.append(f"    {{offsetof(ModelVariables, {name}), {value}}}, /* {name} */")
+    state_fields, state_slots = [], []
+    names = [item["name"] for item in internal_state(description)]
+    for item in internal_state(description):
+        name, size, index_of = item["name"], item["size"], item["index_of"]
+        if index_of is not None:
+            state_fields.append(f"    int {name}; /* an index into {index_of} */")
+            state_slots.append(f'    {{"{name}", offsetof(ModelState, {name}), 1, {names.index(index_of)}, 1, -1}},')
+        elif size is None:
+            state_fields.append(f"    double {name};")
+            state_slots.append(f'    {{"{name}", offsetof(ModelState, {name}), 0, -1, 1, -1}},')
+        elif isinstance(size, int):
+            state_fields.append(f"    double {name}[{size}];")
+            state_slots.append(f'    {{"{name}", offsetof(ModelState, {name}), 0, -1, {size}, -1}},')
+        else:
+            state_fields.append(f"    double *{name}; /* {size} values, allocated by the layer */")
+            state_slots.append(f'    {{"{name}", offsetof(ModelState, {name}), 0, -1, 0, {index[size]}}},')
+    return [
+        "/* Where the layer keeps the values of the variables, by name (a native model reads and writes them",
+        " * here), and the internal state it saves and restores (the model's State declarations). */",
+        "typedef struct {", *fields, "} ModelVariables;",
+        "typedef struct {", *(state_fields or ["    char none; /* the model declares no internal state */"]),
+        "} ModelState;",
+        '#include "table_model.h"',
+        "static const VariableSlot MODEL_SLOTS[] = {", *slots, "};",
+        f"#define MODEL_N_STATE {len(state_slots)}",
+        "static const StateSlot MODEL_STATE[] = {",
+        *(state_slots or ['    {"", 0, 0, -1, 0, -1}, /* none: C has no empty arrays */']), "};",
+    ]
+
+
+def variable_table_header(model_description: bytes, native: bool = False) -> str:
     """model_info.h for fmu_layer.h: identifier, GUID and the variable table of a modelDescription.
 
-    Each variable also gets ``VR_<name>`` (its value reference) and, unless it is a String,
-    ``START_<name>`` (its start value, where it has one) for a native model's code;
     ``MODEL_HAS_REAL``, ``_INTEGER``, ``_BOOLEAN`` and ``_STRING`` are 1 for the types the model
     has variables of, 0 for the others (the layer calls a back end's accessors of those only). Bounds
     come from the type element's min/max; ``<Annotations><Tool name="servo-fmu"><Bounds
     exclusiveMin="true"/>`` makes one exclusive. The order of the table is the modelDescription's.
+    ``native``: also the tables of a native model's back end (fmi_export/table_model.h), from its
+    variables and the internal state the modelDescription declares.
     """
     root = ET.fromstring(model_description)
     cosimulation = root.find("CoSimulation")
     if cosimulation is None:
         raise ValueError("the modelDescription has no CoSimulation element")
-    rows, names, starts, types = [], [], [], set()
+    rows, types = [], set()
     for variable in root.find("ModelVariables"):
         type_node = next(child for child in variable if child.tag in _TYPES)
         types.add(type_node.tag)
-        name = variable.get("name")
         rows.append(f"    {variable_initialiser(variable)},")
-        if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
-            names.append(f"    VR_{name} = {variable.get('valueReference')}u,")
-            start = type_node.get("start")
-            if start is not None and type_node.tag != "String":
-                value = {"true": "1", "false": "0"}.get(start, start) if type_node.tag == "Boolean" else start
-                starts.append(f"#define START_{name} {_c_double(value) if type_node.tag == 'Real' else int(value)}")
     identifier = cosimulation.get("modelIdentifier")
     return "\n".join([
         "/* Generated by fmi_export.variable_table_header from the modelDescription: do not edit. */",
+        "#ifndef SERVO_MODEL_INFO_H",
+        "#define SERVO_MODEL_INFO_H",
         "#include \"fmu_layer.h\"",
         f'#define MODEL_IDENTIFIER "{_c_literal(identifier)}"',
         f'#define MODEL_GUID "{_c_literal(root.get("guid"))}"',
         *(f"#define MODEL_HAS_{kind.upper()} {int(kind in types)}" for kind in _TYPES),
-        "enum {", *names, "};", *starts,
         "static const Variable MODEL_VARIABLES[] = {", *rows, "};",
         "#define MODEL_N_VARIABLES (sizeof MODEL_VARIABLES / sizeof MODEL_VARIABLES[0])",
+        *(_native_tables(root) if native else []),
+        "#endif",
         "",
     ])

@@ -173,7 +173,9 @@ def build_fmi3_fmu(fmi2_fmu: Path, output: Path, platforms: tuple[str, ...]) -> 
     fmi2_root = ET.fromstring(fmi2_description)
     token = instantiation_token(fmi2_root.get("guid"), sources)
     identifier = fmi2_root.find("CoSimulation").get("modelIdentifier")
-    sources["model_info.h"] = variable_table_header(table_description(fmi2_description, token)).encode()
+    # a single model runs on table_model.c, which reads the tables of its variables and state too
+    sources["model_info.h"] = variable_table_header(table_description(fmi2_description, token),
+                                                    native=native.TABLE_MODEL[0].name in sources).encode()
     sources["buildDescription.xml"] = build_description(identifier, sorted(sources))
     return native.write_archive(output, fmi3_model_description(fmi2_description, token), sources, identifier,
                                 {platform: PLATFORMS[platform] for platform in platforms})

@@ -5,7 +5,9 @@
  * version the host speaks: its core (layer_core.c) under an FMI 2.0 front (fmi2_layer.c) or an FMI
  * 3.0 one (fmi3_layer.c, native models only), over one back end:
  *   - the Python back end (python_model.c) runs a pythonfmu model in the host's interpreter;
- *   - a native back end is a model's C twin (models/<model>.c), no Python at run time.
+ *   - the native back end (table_model.c) runs a model's C twin (models/<model>.c) over the tables
+ *     generated from its Var table, no Python at run time;
+ *   - the loop back end (models/closed_loop.c) runs a paper's closed loop of native models.
  *
  * The layer owns everything a host hands an FMU: the FMI state machine, the GUID, fmuType and
  * resource location checks, value references, types, causality and variability rules, ranges,
@@ -15,8 +17,9 @@
  * carries none of those checks itself.
  *
  * The variable table comes from the FMU's modelDescription.xml, written at build time into
- * model_info.h (fmi_export.variable_table_header): both flavours of a model are built from the same
- * modelDescription, so they share value references, ranges and units by construction.
+ * model_info.h (fmi_export.variable_table_header), which the Python model's Var table wrote: both
+ * flavours of a model are built from the same modelDescription, so they share value references,
+ * ranges and units by construction.
  */
 #ifndef SERVO_FMU_LAYER_H
 #define SERVO_FMU_LAYER_H
@@ -61,6 +64,12 @@ typedef struct Instance Instance;
 #endif
 void layer_log(const Instance *instance, int status, const char *format, ...) LAYER_PRINTF(3, 4);
 
+/* 1 when x lies in v's declared range (each bound inclusive or exclusive as declared), else 0. */
+int layer_in_range(const Variable *v, double x);
+
+/* v's allowed range as text for a message: "(0, inf] kg", "any finite number (m)". */
+void layer_range_text(const Variable *v, char *text, size_t size);
+
 /* The instance's name, as the host gave it. */
 const char *layer_instance_name(const Instance *instance);
 
@@ -72,6 +81,21 @@ typedef struct {
 
 /* Appends size bytes; returns 0 (and the buffer is unchanged) when memory runs out. */
 int state_append(StateBuffer *buffer, const void *bytes, size_t size);
+
+/* Appends 8 bytes, little-endian whatever the platform (a double as its IEEE 754 bits); 0 when
+ * memory runs out. */
+int state_put_u64(StateBuffer *buffer, unsigned long long value);
+int state_put_double(StateBuffer *buffer, double value);
+
+/* Reads a payload back in the order it was written; a read past its end gives 0 and sets ended. */
+typedef struct {
+    const unsigned char *data;
+    size_t size, position;
+    int ended;
+} StateReader;
+
+unsigned long long state_read_u64(StateReader *reader);
+double state_read_double(StateReader *reader);
 
 /*
  * The back end. Every function returns 1 on success, 0 on an error and -1 when the instance
@@ -98,9 +122,11 @@ int state_append(StateBuffer *buffer, const void *bytes, size_t size);
  *   model_do_step        advance from time to time + h (h > 0, finite; time is the model's own).
  *   model_save_state     append the model's whole state (every number that a restored model needs
  *                        to continue exactly as this one would) to buffer.
- *   model_load_state     restore a state model_save_state of this same model wrote; refuse (log,
- *                        return 0, leave the model as it was) a payload of the wrong size or with
- *                        values no model of these parameters can have.
+ *   model_load_state     restore a state model_save_state of this same model wrote, at the time
+ *                        (s) the layer saved with it: afterwards every variable reads as it read
+ *                        in the saved model; refuse (log, return 0, leave the model as it was) a
+ *                        payload of the wrong size or with values no model of these parameters
+ *                        can have.
  */
 int model_instantiate(Instance *instance, const char *resources, void **model);
 void model_free(void *model);
@@ -120,6 +146,6 @@ int model_get_string(void *model, const unsigned int vr[], size_t nvr, const cha
 int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[]);
 int model_do_step(void *model, double time, double h);
 int model_save_state(void *model, StateBuffer *buffer);
-int model_load_state(void *model, const unsigned char *data, size_t size);
+int model_load_state(void *model, const unsigned char *data, size_t size, double time);
 
 #endif

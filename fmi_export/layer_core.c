@@ -245,26 +245,6 @@ static int check_settable(Instance *inst, const char *function, const unsigned i
     return 1;
 }
 
-static void range_text(const Variable *v, char *text, size_t size)
-{
-    if (!v->has_min && !v->has_max) {
-        snprintf(text, size, "any finite number%s%s%s", v->unit[0] ? " (" : "", v->unit, v->unit[0] ? ")" : "");
-        return;
-    }
-    char low[32] = "-inf", high[32] = "inf";
-    if (v->has_min) snprintf(low, sizeof low, "%g", v->min);
-    if (v->has_max) snprintf(high, sizeof high, "%g", v->max);
-    snprintf(text, size, "%c%s, %s%c%s%s", v->exclusive_min ? '(' : '[', low, high, v->exclusive_max ? ')' : ']',
-             v->unit[0] ? " " : "", v->unit);
-}
-
-static int in_range(const Variable *v, double x)
-{
-    if (v->has_min && (v->exclusive_min ? x <= v->min : x < v->min)) return 0;
-    if (v->has_max && (v->exclusive_max ? x >= v->max : x > v->max)) return 0;
-    return 1;
-}
-
 static int check_values(Instance *inst, const char *function, const unsigned int vr[], size_t nvr,
                         const double real[], const int integer[])
 {
@@ -273,13 +253,13 @@ static int check_values(Instance *inst, const char *function, const unsigned int
         double x = real != NULL ? real[i] : (double)integer[i];
         char allowed_range[160];
         if (!isfinite(x)) {
-            range_text(v, allowed_range, sizeof allowed_range);
+            layer_range_text(v, allowed_range, sizeof allowed_range);
             layer_fail(inst, LAYER_ERROR, "%s: %s = %g is not finite; allowed: %s", function, v->name, x,
                        allowed_range);
             return 0;
         }
-        if (!in_range(v, x)) {
-            range_text(v, allowed_range, sizeof allowed_range);
+        if (!layer_in_range(v, x)) {
+            layer_range_text(v, allowed_range, sizeof allowed_range);
             layer_fail(inst, LAYER_ERROR, "%s: %s = %g%s%s is out of range; allowed: %s", function, v->name, x,
                        v->unit[0] ? " " : "", v->unit, allowed_range);
             return 0;
@@ -459,42 +439,50 @@ int layer_do_step(Instance *inst, const char *function, double current_communica
 /* ------------------------------------------------------------------------ */
 
 static const unsigned char STATE_MAGIC[8] = {'S', 'R', 'V', 'O', 'F', 'M', 'U', 0};
-#define STATE_FORMAT_VERSION 1u
-
-int state_append(StateBuffer *buffer, const void *bytes, size_t size)
-{
-    if (size > SIZE_MAX - buffer->size) return 0;
-    if (buffer->size + size > buffer->capacity) {
-        size_t capacity = buffer->capacity ? buffer->capacity : 256;
-        while (capacity < buffer->size + size) capacity = capacity > SIZE_MAX / 2 ? buffer->size + size : 2 * capacity;
-        unsigned char *data = realloc(buffer->data, capacity);
-        if (data == NULL) return 0;
-        buffer->data = data;
-        buffer->capacity = capacity;
-    }
-    if (size > 0) memcpy(buffer->data + buffer->size, bytes, size);
-    buffer->size += size;
-    return 1;
-}
-
-/* Integers little-endian, doubles as their IEEE 754 bits little-endian, whatever the platform. */
-static int append_u64(StateBuffer *buffer, uint64_t value)
-{
-    unsigned char bytes[8];
-    for (int i = 0; i < 8; i++) bytes[i] = (unsigned char)(value >> (8 * i));
-    return state_append(buffer, bytes, 8);
-}
+#define STATE_FORMAT_VERSION 2u
 
 static int append_text(StateBuffer *buffer, const char *text)
 {
-    return append_u64(buffer, strlen(text)) && state_append(buffer, text, strlen(text));
+    return state_put_u64(buffer, strlen(text)) && state_append(buffer, text, strlen(text));
 }
 
 static uint64_t read_u64(const unsigned char *bytes)
 {
-    uint64_t value = 0;
-    for (int i = 7; i >= 0; i--) value = value << 8 | bytes[i];
-    return value;
+    StateReader reader = {bytes, 8, 0, 0};
+    return state_read_u64(&reader);
+}
+
+/* FNV-1a over a saved state's bytes, its own 8 bytes at sum_at taken as zero: any change of one byte
+ * changes it, so an altered buffer is told from a saved one. */
+static uint64_t checksum(const unsigned char *bytes, size_t size, size_t sum_at)
+{
+    uint64_t hash = 14695981039346656037ull;
+    for (size_t i = 0; i < size; i++) hash = (hash ^ (i - sum_at < 8 ? 0 : bytes[i])) * 1099511628211ull;
+    return hash;
+}
+
+/* The state is the instance's until the host frees it, or the instance ends. */
+static SavedState *new_saved_state(Instance *inst, unsigned char *bytes, size_t size)
+{
+    SavedState *saved = malloc(sizeof *saved);
+    if (saved == NULL) return NULL;
+    saved->bytes = bytes;
+    saved->size = size;
+    saved->owner = inst;
+    saved->previous = NULL;
+    saved->next = inst->states;
+    if (inst->states != NULL) inst->states->previous = saved;
+    inst->states = saved;
+    return saved;
+}
+
+static void free_saved_state(SavedState *saved)
+{
+    if (saved->previous != NULL) saved->previous->next = saved->next;
+    else saved->owner->states = saved->next;
+    if (saved->next != NULL) saved->next->previous = saved->previous;
+    free(saved->bytes);
+    free(saved);
 }
 
 static SavedState *save_state(Instance *inst, const char *function, int *status)
@@ -503,13 +491,13 @@ static SavedState *save_state(Instance *inst, const char *function, int *status)
     uint64_t time_bits;
     memcpy(&time_bits, &inst->time, sizeof time_bits);
     size_t header_size;
-    int ok = state_append(&buffer, STATE_MAGIC, sizeof STATE_MAGIC) && append_u64(&buffer, STATE_FORMAT_VERSION)
+    int ok = state_append(&buffer, STATE_MAGIC, sizeof STATE_MAGIC) && state_put_u64(&buffer, STATE_FORMAT_VERSION)
              && append_text(&buffer, MODEL_IDENTIFIER) && append_text(&buffer, MODEL_GUID)
-             && append_u64(&buffer, (uint64_t)inst->state) && append_u64(&buffer, time_bits)
-             && append_u64(&buffer, 0); /* the payload's size, filled in below */
+             && state_put_u64(&buffer, (uint64_t)inst->state) && state_put_u64(&buffer, time_bits)
+             && state_put_u64(&buffer, 0) && state_put_u64(&buffer, 0); /* payload size and checksum, below */
     header_size = buffer.size;
     int result = ok ? model_save_state(inst->model, &buffer) : 1;
-    SavedState *saved = ok && result > 0 ? malloc(sizeof *saved) : NULL;
+    SavedState *saved = ok && result > 0 ? new_saved_state(inst, buffer.data, buffer.size) : NULL;
     if (saved == NULL) {
         free(buffer.data);
         if (result <= 0) {
@@ -522,9 +510,9 @@ static SavedState *save_state(Instance *inst, const char *function, int *status)
         return NULL;
     }
     uint64_t payload = buffer.size - header_size;
-    for (int i = 0; i < 8; i++) buffer.data[header_size - 8 + i] = (unsigned char)(payload >> (8 * i));
-    saved->bytes = buffer.data;
-    saved->size = buffer.size;
+    for (int i = 0; i < 8; i++) buffer.data[header_size - 16 + i] = (unsigned char)(payload >> (8 * i));
+    uint64_t sum = checksum(buffer.data, buffer.size, header_size - 8);
+    for (int i = 0; i < 8; i++) buffer.data[header_size - 8 + i] = (unsigned char)(sum >> (8 * i));
     *status = LAYER_OK;
     return saved;
 }
@@ -568,11 +556,21 @@ static size_t parse_header(const Instance *inst, const unsigned char *bytes, siz
         }
         at += (size_t)length;
     }
-    NEED(24, "layer state");
+    NEED(32, "layer state");
     uint64_t saved_state = read_u64(bytes + at);
     uint64_t time_bits = read_u64(bytes + at + 8);
     uint64_t payload = read_u64(bytes + at + 16);
-    at += 24;
+    uint64_t saved_sum = read_u64(bytes + at + 24);
+    at += 32;
+    if (payload != size - at) {
+        snprintf(problem, problem_size, "it declares %llu bytes of model state but carries %zu",
+                 (unsigned long long)payload, size - at);
+        return 0;
+    }
+    if (checksum(bytes, size, at - 8) != saved_sum) {
+        snprintf(problem, problem_size, "it was altered (its checksum does not match its bytes)");
+        return 0;
+    }
     if (saved_state == 0 || (saved_state & (saved_state - 1)) != 0
         || !(saved_state & inst->flavour->restorable_states)) {
         snprintf(problem, problem_size, "its instance state %llu is not a valid one", (unsigned long long)saved_state);
@@ -583,11 +581,6 @@ static size_t parse_header(const Instance *inst, const unsigned char *bytes, siz
         snprintf(problem, problem_size, "its time is not finite");
         return 0;
     }
-    if (payload != size - at) {
-        snprintf(problem, problem_size, "it declares %llu bytes of model state but carries %zu",
-                 (unsigned long long)payload, size - at);
-        return 0;
-    }
 #undef NEED
     *state = (MachineState)saved_state;
     return at;
@@ -596,9 +589,7 @@ static size_t parse_header(const Instance *inst, const unsigned char *bytes, siz
 void layer_free_fmu_state(void **fmu_state)
 {
     if (fmu_state == NULL || *fmu_state == NULL) return;
-    SavedState *saved = *fmu_state;
-    free(saved->bytes);
-    free(saved);
+    free_saved_state(*fmu_state);
     *fmu_state = NULL;
 }
 
@@ -622,7 +613,7 @@ int layer_set_fmu_state(Instance *inst, const char *function, const void *fmu_st
     char problem[256];
     size_t payload = parse_header(inst, saved->bytes, saved->size, &state, &time, problem, sizeof problem);
     if (payload == 0) return layer_fail(inst, LAYER_ERROR, "%s: the state is refused: %s", function, problem);
-    int result = model_load_state(inst->model, saved->bytes + payload, saved->size - payload);
+    int result = model_load_state(inst->model, saved->bytes + payload, saved->size - payload, time);
     if (result <= 0) {
         layer_log(inst, LAYER_ERROR, "%s: the model refused the saved state", function);
         return layer_model_status(inst, result);
@@ -660,16 +651,13 @@ int layer_deserialize(Instance *inst, const char *function, const unsigned char 
     char problem[256];
     if (parse_header(inst, bytes, size, &state, &time, problem, sizeof problem) == 0)
         return layer_fail(inst, LAYER_ERROR, "%s: the buffer is refused: %s", function, problem);
-    SavedState *saved = malloc(sizeof *saved);
     unsigned char *copy = malloc(size);
-    if (saved == NULL || copy == NULL) {
-        free(saved);
+    SavedState *saved = copy != NULL ? new_saved_state(inst, copy, size) : NULL;
+    if (saved == NULL) {
         free(copy);
         return layer_fail(inst, LAYER_ERROR, "%s: out of memory for %zu bytes", function, size);
     }
     memcpy(copy, bytes, size);
-    saved->bytes = copy;
-    saved->size = size;
     layer_free_fmu_state(fmu_state);
     *fmu_state = saved;
     return LAYER_OK;
@@ -709,6 +697,7 @@ Instance *layer_new_instance(const Flavour *flavour, const char *name, void (*lo
 void layer_free_instance(Instance *inst)
 {
     if (inst == NULL) return;
+    while (inst->states != NULL) free_saved_state(inst->states);
     if (inst->model != NULL) model_free(inst->model);
     free(inst->resources);
     free(inst->name);

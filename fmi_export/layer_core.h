@@ -55,6 +55,8 @@ typedef struct {
     void (*emit)(const Instance *inst, int status, const char *category, const char *text);
 } Flavour;
 
+typedef struct SavedState SavedState; /* an FMU state: the serialised form itself */
+
 struct Instance {
     const Flavour *flavour;
     char *name;
@@ -67,12 +69,17 @@ struct Instance {
     int stop_time_defined;     /* the stop time the host announced, if any */
     double stop_time;
     void *model;               /* NULL only after a failed reset */
+    SavedState *states;        /* the FMU states this instance made and the host still holds */
 };
 
-typedef struct { /* an FMU state: the serialised form itself */
+struct SavedState {
     unsigned char *bytes;
     size_t size;
-} SavedState;
+    Instance *owner;           /* which frees it, if the host does not */
+    SavedState *previous, *next;
+};
+
+
 
 /* Instances */
 Instance *layer_new_instance(const Flavour *flavour, const char *name, void (*logger)(void), void *environment,

@@ -694,10 +694,11 @@ int model_save_state(void *model, StateBuffer *buffer)
     LEAVE(ok);
 }
 
-int model_load_state(void *model, const unsigned char *data, size_t size)
+int model_load_state(void *model, const unsigned char *data, size_t size, double time)
 {
     Model *m = model;
     ENTER(m);
     PyObject *bytes = size <= PY_SSIZE_T_MAX ? py.PyBytes_FromStringAndSize((const char *)data, (Py_ssize_t)size) : NULL;
-    LEAVE(finish(m, bridge_call("load_state", bytes ? py.Py_BuildValue("(ON)", m->slave, bytes) : NULL), "load_state"));
+    LEAVE(finish(m, bridge_call("load_state", bytes ? py.Py_BuildValue("(ONd)", m->slave, bytes, time) : NULL),
+                 "load_state"));
 }

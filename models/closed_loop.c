@@ -13,30 +13,35 @@
  * parameter is set during it. The components get the loop's Instance to log through
  * (their messages name their model; the loop adds which component failed).
  *
- * Saved state, in this order: the start time (a double), then for each component in
- * LOOP_COMPONENTS' order the size of its payload (8 bytes, little-endian) and the payload its
- * model_save_state wrote. A state saved before initialisation, when no component exists yet, has
- * payloads of size 0.
+ * Saved state: the loop's own payload in fmu_glue's format (u64 flags: bit 0 the components
+ * exist, bit 1 in initialisation, bit 2 initialised; f64 start time; each loop parameter, Real f64,
+ * Integer and Boolean i64), then, when the components exist, for each in LOOP_COMPONENTS' order the
+ * size of its payload (u64) and the payload its back end wrote, as closed_loop.py writes it. A
+ * restore makes new components from the saved parameters, restores each one's state and refuses a
+ * state whose components' parameters are not the loop's; the loop is as it was until all of that
+ * has succeeded.
  */
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "closed_loop.h"
 #include "loop_info.h"
 #include "model_info.h"
-#include "native_math.h"
 
 #define LOOP_N_COMPONENTS (sizeof LOOP_COMPONENTS / sizeof LOOP_COMPONENTS[0])
 #define LOOP_N_LINKS (sizeof LOOP_LINKS / sizeof LOOP_LINKS[0])
 #define LOOP_N_OUTPUTS (sizeof LOOP_OUTPUTS / sizeof LOOP_OUTPUTS[0])
 #define LOOP_N_PARAMETERS (sizeof LOOP_PARAMETERS / sizeof LOOP_PARAMETERS[0])
 
+enum { FLAG_DERIVED = 1, FLAG_INITIALISING = 2, FLAG_INITIALISED = 4 };
+
 typedef struct {
     Instance *instance;
     const char *resources;
     double start_time;
-    int initialising;
+    int initialising, initialised;
     double parameters[LOOP_N_PARAMETERS];
     double outputs[LOOP_N_OUTPUTS];      /* as read after the last propagation */
     void *components[LOOP_N_COMPONENTS]; /* all NULL before initialisation */
@@ -44,23 +49,14 @@ typedef struct {
 
 static const ComponentModel *model_of(size_t component) { return LOOP_COMPONENTS[component].model; }
 
-static void free_components(Loop *loop)
+static void free_components(void *components[])
 {
     size_t i;
     for (i = 0; i < LOOP_N_COMPONENTS; i++) {
-        if (loop->components[i] != NULL)
-            model_of(i)->free_model(loop->components[i]);
-        loop->components[i] = NULL;
+        if (components[i] != NULL)
+            model_of(i)->free_model(components[i]);
+        components[i] = NULL;
     }
-}
-
-static int in_range(const Variable *v, double x)
-{
-    if (v->has_min && (v->exclusive_min ? x <= v->min : x < v->min))
-        return 0;
-    if (v->has_max && (v->exclusive_max ? x >= v->max : x > v->max))
-        return 0;
-    return 1;
 }
 
 /* The links in evaluation order. */
@@ -76,7 +72,7 @@ static int pass_links(Loop *loop)
         if (result <= 0)
             return result;
         /* what the input's FMU refuses from the master (and closed_loop.py's setters from the loop) */
-        if (!isfinite(value) || !in_range(target, value)) {
+        if (!isfinite(value) || !layer_in_range(target, value)) {
             layer_log(loop->instance, 3, "%s = %g (from %s) is %s", target->name, value, link->source_name,
                       isfinite(value) ? "out of its range" : "not finite");
             return 0;
@@ -159,10 +155,10 @@ static int build_components(Loop *loop)
 static int prepare(Loop *loop)
 {
     int result;
-    free_components(loop);
+    free_components(loop->components);
     result = build_components(loop);
     if (result <= 0)
-        free_components(loop);
+        free_components(loop->components);
     return result;
 }
 
@@ -184,7 +180,7 @@ int model_instantiate(Instance *instance, const char *resources, void **model)
 
 void model_free(void *model)
 {
-    free_components(model);
+    free_components(((Loop *)model)->components);
     free(model);
 }
 
@@ -206,7 +202,9 @@ int model_enter_initialization(void *model)
  * initialisation mode), so the loop keeps them: a ShapedReference solves its design only once. */
 int model_exit_initialization(void *model)
 {
-    ((Loop *)model)->initialising = 0;
+    Loop *loop = model;
+    loop->initialising = 0;
+    loop->initialised = 1;
     return 1;
 }
 
@@ -342,130 +340,158 @@ int model_do_step(void *model, double time, double h)
     return propagate(loop);
 }
 
-static void encode_size(unsigned char bytes[8], uint64_t size)
+/* The loop's Variable of a parameter: its range and name. */
+static const Variable *loop_variable(const LoopParameter *parameter)
 {
-    int i;
-    for (i = 0; i < 8; i++)
-        bytes[i] = (unsigned char)(size >> (8 * i));
-}
-
-static uint64_t read_size(const unsigned char *bytes)
-{
-    uint64_t size = 0;
-    int i;
-    for (i = 7; i >= 0; i--)
-        size = size << 8 | bytes[i];
-    return size;
+    size_t i;
+    for (i = 0; i < MODEL_N_VARIABLES && MODEL_VARIABLES[i].vr != parameter->vr; i++)
+        ;
+    return &MODEL_VARIABLES[i]; /* loop_info_header made each parameter from one */
 }
 
 int model_save_state(void *model, StateBuffer *buffer)
 {
     Loop *loop = model;
+    int derived = loop->components[0] != NULL;
+    uint64_t flags = (derived ? FLAG_DERIVED : 0) | (loop->initialising ? FLAG_INITIALISING : 0)
+                     | (loop->initialised ? FLAG_INITIALISED : 0);
     size_t i;
-    if (!state_put_double(buffer, loop->start_time)) {
-        layer_log(loop->instance, 3, "out of memory saving the state");
-        return 0;
-    }
-    for (i = 0; i < LOOP_N_COMPONENTS; i++) {
+    int ok = state_put_u64(buffer, flags) && state_put_double(buffer, loop->start_time);
+    for (i = 0; ok && i < LOOP_N_PARAMETERS; i++)
+        ok = LOOP_PARAMETERS[i].type == VAR_REAL ? state_put_double(buffer, loop->parameters[i])
+                                                 : state_put_u64(buffer, (uint64_t)(int64_t)loop->parameters[i]);
+    for (i = 0; ok && derived && i < LOOP_N_COMPONENTS; i++) {
         size_t at = buffer->size;
-        unsigned char unknown_size[8] = {0};
         int result;
-        if (!state_append(buffer, unknown_size, 8)) {
-            layer_log(loop->instance, 3, "out of memory saving the state");
-            return 0;
-        }
-        if (loop->components[i] == NULL)
-            continue;
+        if (!state_put_u64(buffer, 0)) /* the payload's size, below */
+            break;
         if ((result = model_of(i)->save_state(loop->components[i], buffer)) <= 0) {
             layer_log(loop->instance, 3, "component %s (%s): its state could not be saved", LOOP_COMPONENTS[i].name,
                       model_of(i)->identifier);
             return result;
         }
-        encode_size(buffer->data + at, buffer->size - at - 8);
+        for (int k = 0; k < 8; k++)
+            buffer->data[at + k] = (unsigned char)((uint64_t)(buffer->size - at - 8) >> (8 * k));
+    }
+    if (!ok)
+        layer_log(loop->instance, 3, "out of memory saving the state");
+    return ok;
+}
+
+/* The saved loop parameters into loop, each checked against its declared range. */
+static int read_parameters(Loop *loop, StateReader *reader)
+{
+    size_t i;
+    char allowed[160];
+    for (i = 0; i < LOOP_N_PARAMETERS && !reader->ended; i++) {
+        const Variable *v = loop_variable(&LOOP_PARAMETERS[i]);
+        double x = v->type == VAR_REAL ? state_read_double(reader) : (double)(int64_t)state_read_u64(reader);
+        if (reader->ended)
+            break;
+        if ((v->type == VAR_BOOLEAN && x != 0.0 && x != 1.0) || (v->type == VAR_INTEGER && fabs(x) > 2147483647.0)
+            || !isfinite(x) || !layer_in_range(v, x)) {
+            layer_range_text(v, allowed, sizeof allowed);
+            layer_log(loop->instance, 3, "%s state: %s = %g is not allowed; allowed: %s", MODEL_IDENTIFIER, v->name, x,
+                      v->type == VAR_BOOLEAN ? "0 or 1" : allowed);
+            return 0;
+        }
+        loop->parameters[i] = x;
     }
     return 1;
 }
 
-/* Each component's payload located in data (offsets and sizes), or 0 with why logged. */
-static int split_state(const Loop *loop, const unsigned char *data, size_t size, size_t offsets[], size_t sizes[])
+/* Each loop parameter as its component reads it after a restore: equal, or the state was altered. */
+static int parameters_agree(const Loop *loop)
 {
-    size_t at = 8, i;
-    if (size < 8) {
-        layer_log(loop->instance, 3, "%s state: %zu bytes end inside the start time", MODEL_IDENTIFIER, size);
-        return 0;
-    }
-    for (i = 0; i < LOOP_N_COMPONENTS; i++) {
-        uint64_t payload;
-        if (size - at < 8) {
-            layer_log(loop->instance, 3, "%s state: %zu bytes end before component %s's size", MODEL_IDENTIFIER, size,
-                      LOOP_COMPONENTS[i].name);
+    size_t i;
+    for (i = 0; i < LOOP_N_PARAMETERS; i++) {
+        const LoopParameter *parameter = &LOOP_PARAMETERS[i];
+        const ComponentModel *model = model_of((size_t)parameter->component);
+        void *component = loop->components[parameter->component];
+        double real = 0.0;
+        int whole = 0, result;
+        switch (parameter->type) {
+        case VAR_REAL: result = model->get_real(component, &parameter->component_vr, 1, &real); break;
+        case VAR_INTEGER: result = model->get_integer(component, &parameter->component_vr, 1, &whole); break;
+        default: result = model->get_boolean(component, &parameter->component_vr, 1, &whole); break;
+        }
+        if (parameter->type != VAR_REAL)
+            real = whole;
+        if (result <= 0)
+            return result;
+        if (real != loop->parameters[i]) {
+            layer_log(loop->instance, 3, "%s state: component %s has %s = %.17g, the loop %.17g: the state was altered",
+                      MODEL_IDENTIFIER, LOOP_COMPONENTS[parameter->component].name, loop_variable(parameter)->name, real,
+                      loop->parameters[i]);
             return 0;
         }
-        payload = read_size(data + at);
-        at += 8;
-        if (payload > size - at) {
-            layer_log(loop->instance, 3, "%s state: component %s declares %llu bytes, %zu are left", MODEL_IDENTIFIER,
-                      LOOP_COMPONENTS[i].name, (unsigned long long)payload, size - at);
-            return 0;
-        }
-        offsets[i] = at;
-        sizes[i] = (size_t)payload;
-        at += (size_t)payload;
-    }
-    if (at != size) {
-        layer_log(loop->instance, 3, "%s state: %zu bytes follow the last component's state", MODEL_IDENTIFIER,
-                  size - at);
-        return 0;
     }
     return 1;
 }
 
-/* All components restored or none: each one's current state is kept until every one accepted. */
-int model_load_state(void *model, const unsigned char *data, size_t size)
+/* The components of the saved parameters, each with its saved state. */
+static int restore_components(Loop *loop, StateReader *reader, double time)
 {
-    Loop *loop = model;
-    size_t offsets[LOOP_N_COMPONENTS], sizes[LOOP_N_COMPONENTS], i, loaded;
-    StateBuffer backups[LOOP_N_COMPONENTS] = {{NULL, 0, 0}};
-    StateReader reader;
-    double start_time;
-    static const char *const start_name[1] = {"start time"};
+    size_t i;
+    int result = build_components(loop);
+    for (i = 0; result > 0 && i < LOOP_N_COMPONENTS; i++) {
+        uint64_t size = state_read_u64(reader);
+        if (reader->ended || size > reader->size - reader->position) {
+            reader->ended = 1;
+            return 0;
+        }
+        result = model_of(i)->load_state(loop->components[i], reader->data + reader->position, (size_t)size, time);
+        if (result <= 0)
+            layer_log(loop->instance, 3, "component %s (%s) refused its saved state", LOOP_COMPONENTS[i].name,
+                      model_of(i)->identifier);
+        reader->position += (size_t)size;
+    }
+    return result > 0 ? parameters_agree(loop) : result;
+}
+
+static int restore(Loop *loop, StateReader *reader, double time)
+{
+    uint64_t flags = state_read_u64(reader);
     int result = 1;
-    if (!split_state(loop, data, size, offsets, sizes))
+    loop->start_time = state_read_double(reader);
+    if (!reader->ended && ((flags & ~(uint64_t)(FLAG_DERIVED | FLAG_INITIALISING | FLAG_INITIALISED)) != 0
+                           || ((flags & FLAG_INITIALISING) && (flags & FLAG_INITIALISED)) || !isfinite(loop->start_time))) {
+        layer_log(loop->instance, 3, "%s state: its flags or start time are not a saved state's", MODEL_IDENTIFIER);
         return 0;
+    }
+    loop->initialising = (flags & FLAG_INITIALISING) != 0;
+    loop->initialised = (flags & FLAG_INITIALISED) != 0;
+    if (!read_parameters(loop, reader))
+        return 0;
+    if (!reader->ended && (flags & FLAG_DERIVED) && (result = restore_components(loop, reader, time)) > 0)
+        result = propagate(loop);
+    if (result > 0 && reader->ended) {
+        layer_log(loop->instance, 3, "%s state: its %zu bytes end before its last value", MODEL_IDENTIFIER,
+                  reader->size);
+        return 0;
+    }
+    if (result > 0 && reader->position != reader->size) {
+        layer_log(loop->instance, 3, "%s state: %zu bytes follow its last value", MODEL_IDENTIFIER,
+                  reader->size - reader->position);
+        return 0;
+    }
+    return result;
+}
+
+int model_load_state(void *model, const unsigned char *data, size_t size, double time)
+{
+    Loop *loop = model, restored = *loop;
+    StateReader reader = {NULL, 0, 0, 0};
+    int result;
     reader.data = data;
     reader.size = size;
-    reader.position = 0;
-    start_time = state_get_double(&reader);
-    if (!state_check_finite(loop->instance, MODEL_IDENTIFIER, &start_time, start_name, 1))
-        return 0;
-    if (loop->components[0] == NULL) {
-        for (i = 0; i < LOOP_N_COMPONENTS; i++) {
-            if (sizes[i] != 0) {
-                layer_log(loop->instance, 3, "%s state: it holds the components' states, which exist only from "
-                          "initialisation on", MODEL_IDENTIFIER);
-                return 0;
-            }
-        }
-        loop->start_time = start_time;
-        return 1;
-    }
-    for (i = 0; i < LOOP_N_COMPONENTS && result > 0; i++)
-        result = model_of(i)->save_state(loop->components[i], &backups[i]);
-    for (loaded = 0; loaded < LOOP_N_COMPONENTS && result > 0; loaded++) {
-        result = model_of(loaded)->load_state(loop->components[loaded], data + offsets[loaded], sizes[loaded]);
-        if (result <= 0)
-            layer_log(loop->instance, 3, "component %s (%s) refused its saved state", LOOP_COMPONENTS[loaded].name,
-                      model_of(loaded)->identifier);
-    }
+    memset(restored.components, 0, sizeof restored.components);
+    result = restore(&restored, &reader, time);
     if (result <= 0) {
-        /* each backup is a state its model saved a moment ago: it loads */
-        for (i = 0; i + 1 < loaded; i++)
-            model_of(i)->load_state(loop->components[i], backups[i].data, backups[i].size);
-    } else {
-        loop->start_time = start_time;
-        result = read_outputs(loop);
+        free_components(restored.components);
+        return result;
     }
-    for (i = 0; i < LOOP_N_COMPONENTS; i++)
-        free(backups[i].data);
-    return result;
+    free_components(loop->components);
+    *loop = restored;
+    return 1;
 }

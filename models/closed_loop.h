@@ -13,9 +13,10 @@
 #include "fmu_layer.h"
 
 /* One component model's back end, as fmu_layer.h declares it, as far as the loop uses it: it reads
- * and writes Reals and sets parameters. set_integer and set_boolean are NULL for a model without
- * variables of that type, whose back end has no such function; no loop parameter reaches them
- * (fmi_export.native.loop_info_header gives each parameter its component variable's type). */
+ * and writes Reals and reads and sets parameters. The Integer and Boolean accessors are NULL for a
+ * model without variables of that type, whose back end has no such function; no loop parameter
+ * reaches them (fmi_export.native.loop_info_header gives each parameter its component variable's
+ * type). */
 typedef struct {
     const char *identifier;
     int (*instantiate)(Instance *instance, const char *resources, void **model);
@@ -25,11 +26,13 @@ typedef struct {
     int (*exit_initialization)(void *model);
     int (*get_real)(void *model, const unsigned int vr[], size_t nvr, double value[]);
     int (*set_real)(void *model, const unsigned int vr[], size_t nvr, const double value[]);
+    int (*get_integer)(void *model, const unsigned int vr[], size_t nvr, int value[]);
     int (*set_integer)(void *model, const unsigned int vr[], size_t nvr, const int value[]);
+    int (*get_boolean)(void *model, const unsigned int vr[], size_t nvr, int value[]);
     int (*set_boolean)(void *model, const unsigned int vr[], size_t nvr, const int value[]);
     int (*do_step)(void *model, double time, double h);
     int (*save_state)(void *model, StateBuffer *buffer);
-    int (*load_state)(void *model, const unsigned char *data, size_t size);
+    int (*load_state)(void *model, const unsigned char *data, size_t size, double time);
 } ComponentModel;
 
 /* The prototypes of a model's renamed back end. */
@@ -41,11 +44,13 @@ typedef struct {
     int prefix##_model_exit_initialization(void *model);                                             \
     int prefix##_model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[]);    \
     int prefix##_model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[]); \
+    int prefix##_model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[]);   \
     int prefix##_model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[]); \
+    int prefix##_model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[]);   \
     int prefix##_model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[]); \
     int prefix##_model_do_step(void *model, double time, double h);                                  \
     int prefix##_model_save_state(void *model, StateBuffer *buffer);                                 \
-    int prefix##_model_load_state(void *model, const unsigned char *data, size_t size);
+    int prefix##_model_load_state(void *model, const unsigned char *data, size_t size, double time);
 
 /* Its table: {LOOP_COMPONENT_MODEL(prefix)}, with LOOP_COMPONENT_SETS_INTEGER(prefix) and
  * LOOP_COMPONENT_SETS_BOOLEAN(prefix) added for a model with variables of those types. */
@@ -56,8 +61,8 @@ typedef struct {
     .exit_initialization = prefix##_model_exit_initialization, .get_real = prefix##_model_get_real,  \
     .set_real = prefix##_model_set_real, .do_step = prefix##_model_do_step,                          \
     .save_state = prefix##_model_save_state, .load_state = prefix##_model_load_state
-#define LOOP_COMPONENT_SETS_INTEGER(prefix) .set_integer = prefix##_model_set_integer
-#define LOOP_COMPONENT_SETS_BOOLEAN(prefix) .set_boolean = prefix##_model_set_boolean
+#define LOOP_COMPONENT_SETS_INTEGER(prefix) .get_integer = prefix##_model_get_integer, .set_integer = prefix##_model_set_integer
+#define LOOP_COMPONENT_SETS_BOOLEAN(prefix) .get_boolean = prefix##_model_get_boolean, .set_boolean = prefix##_model_set_boolean
 
 typedef struct {
     const char *name; /* the System's component name: "ctrl" */

@@ -10,12 +10,17 @@ the host is any whole number of internal steps, so a host whose master is Jacobi
 are) still runs the loop without delay.
 
 Every parameter of every component is a parameter of the loop under ``<component>.<name>``,
-with the component's unit, range and description. The loop's saved state holds its components'
-whole states (fmi_export/bridge.py saves the object tree).
+with the component's unit, range and description. The loop's saved state is its own (the loop's
+parameters, fmu_glue's format) followed by each component's, in ``components``' order, each a
+u64 length and the component's payload; a restore makes the components again from the loop's
+parameters, restores each one's state and refuses a component state whose parameters are not
+the loop's.
 """
 from __future__ import annotations
 
-from fmu_glue import ServoSlave, Var
+import struct
+
+from fmu_glue import ServoSlave, StateError, Var
 
 MAX_INTERNAL_STEPS = 100_000  # one fmi2DoStep runs at most this many internal steps (100 s at 1 ms)
 
@@ -51,13 +56,6 @@ class ClosedLoop(ServoSlave):
     outputs: dict = {}
     internal_step = 1e-3
 
-    _start_time = 0.0
-    # bound accessors of the component models, made again by prepare() when a state is restored
-    _NOT_STATE = ServoSlave._NOT_STATE | {"_links", "_exposed"}
-
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._start_time = start_time
-
     def prepare(self):
         self._models = {}
         for name, cls in self.components.items():
@@ -74,7 +72,6 @@ class ClosedLoop(ServoSlave):
         self._links = [(self._accessor(source).getter, self._accessor(target).setter)
                        for source, target in self.connections]
         self._exposed = [(output, self._accessor(source).getter) for output, source in self.outputs.items()]
-        self._propagate()
 
     def _accessor(self, port):
         component, _, name = port.partition(".")
@@ -86,7 +83,10 @@ class ClosedLoop(ServoSlave):
         for output, get in self._exposed:
             setattr(self, output, get())
 
-    def do_step(self, current_time, step_size):
+    def publish(self, time):
+        self._propagate()
+
+    def step(self, current_time, step_size):
         steps = round(step_size / self.internal_step)
         if steps < 1 or abs(steps * self.internal_step - step_size) > 1e-9 * step_size:
             raise ValueError(f"communicationStepSize = {step_size:g} s is not a whole multiple of the loop's "
@@ -103,7 +103,31 @@ class ClosedLoop(ServoSlave):
                 self._propagate()
             t = self._start_time + (first + k) * h
             for model in models:
-                if not model.do_step(t, h):
-                    return False
-        self._propagate()
-        return True
+                model.do_step(t, h)
+
+    # --- saved state: the loop's, then each component's --------------------------------------------
+    def _extra_payload(self):
+        parts = []
+        for model in self._models.values():
+            payload = model.state_payload()
+            parts += [struct.pack("<Q", len(payload)), payload]
+        return b"".join(parts)
+
+    def _read_extra(self, reader):
+        payloads = []
+        for name in self.components:
+            size = reader.take("<Q", f"the length of component {name}'s state")
+            payloads.append(reader.take_bytes(size, f"component {name}'s state"))
+        return payloads
+
+    def _restore_extra(self, payloads, time):
+        for (name, model), payload in zip(self._models.items(), payloads):
+            try:
+                model.restore_payload(payload, time)
+            except StateError as error:
+                raise StateError(f"component {name}: {error}") from None
+            for var in model.variables:
+                if var.kind in ("parameter", "tunable") and getattr(model, var.name) != getattr(self, f"{name}.{var.name}"):
+                    raise StateError(f"{type(self).__name__} state: component {name}'s {var.name} = "
+                                     f"{getattr(model, var.name)!r} is not the loop's {name}.{var.name} = "
+                                     f"{getattr(self, f'{name}.{var.name}')!r}: the state was altered")

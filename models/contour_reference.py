@@ -130,22 +130,15 @@ class ContourReference(ServoSlave):
             3, 1_000_000),
     )
 
-    _start_time = 0.0
-
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._start_time = start_time
-
     def prepare(self):
         self._path = contour_path(self.path, self.angle, self.length, self.radius, self.sides)
         self._speed = feed_speed(self.feedrate)
         on_circle = self.path in (POLYGON_PATH, CIRCLE_PATH)
         self.path_type = self._path.path_type
         self.R, self.xc0, self.yc0 = (self.radius, 0.0, self.radius) if on_circle else (0.0, 0.0, 0.0)
-        self._publish(self._start_time)
 
-    def _publish(self, time):
+    def publish(self, time):
         self.xc, self.yc, self.theta = self._path.at(self._speed * (time - self._start_time))
 
-    def do_step(self, current_time, step_size):
-        self._publish(current_time + step_size)
-        return True
+    def step(self, current_time, step_size):
+        """A function of time: nothing to advance."""

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import math
 
-from fmu_glue import ServoSlave, Var, experiment
-from pid_law import SAMPLE_TIME, PIDLaw, check_step
+from fmu_glue import SAMPLE_TIME, ServoSlave, State, Var, check_step, experiment
+from pid_law import PIDLaw
 
 LINE, CIRCLE = 0, 1  # path_type codes sent by ContourReference
 
@@ -132,6 +132,9 @@ class CrossCoupledController(ServoSlave):
         Var("tau_dc", "parameter", 0.01, "s", "Cross-coupling derivative filter time constant", 0.0),
         SAMPLE_TIME,
     )
+    state = tuple(State(f"{axis}_law", 3, path=f"_law.p{axis}.state",
+                        description=f"[I, D, e] of the {what} law's last sample")
+                  for axis, what in (("x", "x axis"), ("y", "y axis"), ("c", "cross-coupling")))
 
     def prepare(self):
         h = self.sample_time
@@ -155,18 +158,19 @@ class CrossCoupledController(ServoSlave):
             return circular_contour_error(e_x, e_y, self.theta, self.R)
         return linear_contour_error(e_x, e_y, self.theta)
 
+    # Every output is refused where the law is (the C twin computes its outputs together).
     def _get_eps_exact(self):
+        self._errors_and_gains()
         if path_code(self.path_type) == CIRCLE:
             return exact_circular_contour_error(self.xp, self.yp, self.xc0, self.yc0, self.R)
         return linear_contour_error(self.xc - self.xp, self.yc - self.yp, self.theta)
 
     def _get_ex(self):
-        return self.xc - self.xp
+        return self._errors_and_gains()[0]
 
     def _get_ey(self):
-        return self.yc - self.yp
+        return self._errors_and_gains()[1]
 
-    def do_step(self, current_time, step_size):
+    def step(self, current_time, step_size):
         check_step(step_size, self.sample_time)
         self._law.advance(*self._errors_and_gains())
-        return True

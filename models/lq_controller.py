@@ -34,5 +34,5 @@ class LQController(ServoSlave):
     def _get_e(self):
         return self.r - self.x1
 
-    def do_step(self, current_time, step_size):
-        return True
+    def step(self, current_time, step_size):
+        """A static law: nothing to advance."""

@@ -627,76 +627,12 @@ double python_mod(double x, double y)
     return mod;
 }
 
-/* ---------------------------------------------------------------------------------------------
- * Saved states: byte by byte, so the payload is little-endian on any host.
- * ------------------------------------------------------------------------------------------- */
-
-static int put_bits(StateBuffer *buffer, uint64_t bits, int bytes)
+int check_sample_time(const Instance *instance, double step_size, double sample_time)
 {
-    unsigned char out[8];
-    int i;
-    for (i = 0; i < bytes; i++)
-        out[i] = (unsigned char)(bits >> (8 * i));
-    return state_append(buffer, out, (size_t)bytes);
-}
-
-static uint64_t get_bits(StateReader *reader, int bytes)
-{
-    uint64_t bits = 0;
-    int i;
-    if (reader->position + (size_t)bytes > reader->size)
-        return 0; /* callers check the size first; never reads past the payload */
-    for (i = 0; i < bytes; i++)
-        bits |= (uint64_t)reader->data[reader->position + (size_t)i] << (8 * i);
-    reader->position += (size_t)bytes;
-    return bits;
-}
-
-int state_put_double(StateBuffer *buffer, double value)
-{
-    uint64_t bits;
-    memcpy(&bits, &value, sizeof bits);
-    return put_bits(buffer, bits, 8);
-}
-
-int state_put_int(StateBuffer *buffer, int32_t value)
-{
-    return put_bits(buffer, (uint64_t)(uint32_t)value, 4);
-}
-
-double state_get_double(StateReader *reader)
-{
-    uint64_t bits = get_bits(reader, 8);
-    double value;
-    memcpy(&value, &bits, sizeof value);
-    return value;
-}
-
-int32_t state_get_int(StateReader *reader)
-{
-    uint32_t bits = (uint32_t)get_bits(reader, 4);
-    return bits <= INT32_MAX ? (int32_t)bits : -(int32_t)(UINT32_MAX - bits) - 1;
-}
-
-int state_check_size(const Instance *instance, const char *model, size_t expected, size_t size)
-{
-    if (size != expected) {
-        layer_log(instance, 3, "%s state: expected %lu bytes, got %lu", model,
-                  (unsigned long)expected, (unsigned long)size);
+    if (fabs(step_size - sample_time) > 1e-9 * sample_time) {
+        layer_log(instance, 3, "communication step %g s differs from sample_time = %g s, the step the "
+                  "controller is discretised at; set sample_time to the communication step", step_size, sample_time);
         return 0;
     }
-    return 1;
-}
-
-int state_check_finite(const Instance *instance, const char *model, const double *values,
-                       const char *const names[], int count)
-{
-    int i;
-    for (i = 0; i < count; i++)
-        if (!isfinite(values[i])) {
-            layer_log(instance, 3, "%s state: %s = %g is not finite; no %s has it", model,
-                      names[i], values[i], model);
-            return 0;
-        }
     return 1;
 }

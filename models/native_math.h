@@ -52,30 +52,8 @@ int least_squares(int rows, int cols, double *matrix, double *target, double *x)
 /* numpy's float mod: x - y floor(x / y) with the sign of y, as np.mod and Python's % give it. */
 double python_mod(double x, double y);
 
-/* --- saved states: raw little-endian doubles and 32-bit ints, in a model's documented order --- */
-
-/* Append one value; return 0 when memory runs out (the buffer keeps what it had). */
-int state_put_double(StateBuffer *buffer, double value);
-int state_put_int(StateBuffer *buffer, int32_t value);
-
-/* Reads values back from a payload in the order they were written. */
-typedef struct {
-    const unsigned char *data;
-    size_t size, position;
-} StateReader;
-
-double state_get_double(StateReader *reader);
-int32_t state_get_int(StateReader *reader);
-
-/* Bytes of a payload of doubles and 32-bit ints. */
-#define STATE_SIZE(doubles, ints) ((size_t)(doubles) * 8u + (size_t)(ints) * 4u)
-
-/* 1 when size is expected, else 0 with "<model> state: expected E bytes, got G" logged. */
-int state_check_size(const Instance *instance, const char *model, size_t expected, size_t size);
-
-/* 1 when every value is finite (a model's saved numbers always are), else 0 with a log naming
- * the first one that is not. */
-int state_check_finite(const Instance *instance, const char *model, const double *values,
-                       const char *const names[], int count);
+/* fmu_glue.check_step: 1 when step_size is the sample time a controller's law is discretised at,
+ * else 0 with the Python model's message logged. */
+int check_sample_time(const Instance *instance, double step_size, double sample_time);
 
 #endif

@@ -24,17 +24,8 @@ class PeriodicReference(ServoSlave):
     )
 
     default_experiment = experiment(stop_time=4.0)
-    _start_time = 0.0
-
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._start_time = start_time
-
-    def prepare(self):
-        self._publish(self._start_time)
-
-    def _publish(self, time):
+    def publish(self, time):
         self.r = periodic_reference(time, self.L, self.amplitude)
 
-    def do_step(self, current_time, step_size):
-        self._publish(current_time + step_size)
-        return True
+    def step(self, current_time, step_size):
+        """A function of time: nothing to advance."""

@@ -27,8 +27,8 @@ as uff) with the same FMU; only the declared unit labels then differ.
 """
 from __future__ import annotations
 
-from fmu_glue import ServoSlave, Var, experiment
-from pid_law import SAMPLE_TIME, PIDLaw, check_step
+from fmu_glue import SAMPLE_TIME, ServoSlave, State, Var, check_step, experiment
+from pid_law import PIDLaw
 
 
 class PIDController(ServoSlave):
@@ -49,6 +49,7 @@ class PIDController(ServoSlave):
         Var("tau", "parameter", 0.01, "s", "Derivative filter time constant (0: unfiltered)", 0.0),
         SAMPLE_TIME,
     )
+    state = (State("law", 3, path="_law.state", description="[I, D, e] of the last sample (mm s, V, mm)"),)
 
     def prepare(self):
         self._law = PIDLaw(self.Kp, self.Ki, self.Kd, self.tau, self.sample_time)
@@ -59,7 +60,6 @@ class PIDController(ServoSlave):
     def _get_u(self):
         return self._law.output(self._get_e()) + self.uff
 
-    def do_step(self, current_time, step_size):
+    def step(self, current_time, step_size):
         check_step(step_size, self.sample_time)
         self._law.advance(self._get_e())
-        return True

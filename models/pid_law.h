@@ -9,31 +9,18 @@
 #ifndef SERVO_PID_LAW_H
 #define SERVO_PID_LAW_H
 
-#include "fmu_layer.h"
-#include "native_math.h"
-
 typedef struct {
     double kp, ki, kd, tau, h; /* V/mm, V/(mm s), V s/mm, s, s */
-    double integral;           /* I_(k-1), mm s */
-    double derivative;         /* D_(k-1), V */
-    double last_error;         /* e_(k-1), mm */
-} PIDLaw;
+} PIDGains;
 
-/* A law of these gains at the zero state. */
-void pid_init(PIDLaw *law, double kp, double ki, double kd, double tau, double h);
+/* A law's state, as the models declare it (pid_law.PIDLaw.state): I_(k-1) (mm s), D_(k-1) (V),
+ * e_(k-1) (mm). */
+enum { PID_INTEGRAL, PID_DERIVATIVE, PID_LAST_ERROR, PID_STATE_SIZE };
 
 /* The PID term at sample k from e_k (V); no state change. */
-double pid_output(const PIDLaw *law, double error);
+double pid_output(const PIDGains *gains, const double state[PID_STATE_SIZE], double error);
 
 /* Move from sample k to k+1 given e_k. */
-void pid_advance(PIDLaw *law, double error);
-
-/* The step check of pid_law.check_step: 1 when step_size is the sample time the law is
- * discretised at, else 0 with the Python model's message logged. */
-int pid_check_step(const Instance *instance, double step_size, double sample_time);
-
-/* The state (integral, derivative, last error) as three doubles, and back. */
-int pid_save(const PIDLaw *law, StateBuffer *buffer);
-void pid_load(PIDLaw *law, StateReader *reader);
+void pid_advance(const PIDGains *gains, double state[PID_STATE_SIZE], double error);
 
 #endif

@@ -1,16 +1,9 @@
-"""The backward-Euler PID law shared by PIDController and CrossCoupledController, with the
-sample-time parameter both declare.
+"""The backward-Euler PID law shared by PIDController and CrossCoupledController.
 
 Packed, identical, into both FMUs (a shared helper module, like fmu_glue); pid_controller.py says
 why backward Euler.
 """
 from __future__ import annotations
-
-from fmu_glue import Var
-
-SAMPLE_TIME = Var("sample_time", "parameter", 0.001, "s",
-                  "Step the law is discretised at; must equal the communication step",
-                  0.0, exclusive_minimum=True)
 
 
 class PIDLaw:
@@ -26,6 +19,15 @@ class PIDLaw:
         self.derivative = 0.0   # D_(k-1), V
         self.last_error = 0.0   # e_(k-1), mm
 
+    @property
+    def state(self) -> list:
+        """[I_(k-1), D_(k-1), e_(k-1)]: what a saved state keeps of the law."""
+        return [self.integral, self.derivative, self.last_error]
+
+    @state.setter
+    def state(self, values) -> None:
+        self.integral, self.derivative, self.last_error = values
+
     def _derivative(self, error):
         return (self.tau * self.derivative + self.kd * (error - self.last_error)) / (self.tau + self.h)
 
@@ -38,11 +40,3 @@ class PIDLaw:
         self.derivative = self._derivative(error)
         self.integral += self.h * error
         self.last_error = error
-
-
-def check_step(step_size, sample_time):
-    """Refuse a communication step other than the sample time the law is discretised at."""
-    if abs(step_size - sample_time) > 1e-9 * sample_time:
-        raise ValueError(f"communication step {step_size:g} s differs from sample_time = "
-                         f"{sample_time:g} s, the step the controller is discretised at; "
-                         "set sample_time to the communication step")

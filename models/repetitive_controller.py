@@ -4,14 +4,15 @@
 
 with C1 = b0 + b1 z^-1 (a discrete PD), q = g z^-1 / (1 - p z^-1) (a first-order low-pass) and a
 constant C2. u(k) depends on r(k) and y(k) through b0 (direct feedthrough); the delay line of N
-samples, the filter state and the last error advance in doStep. With the repetitive path off,
-u = C1 e: plain PD feedback for comparison.
+samples, the filter state and the last error advance in doStep, whose step must be the sample
+time the coefficients and N are meant for. With the repetitive path off, u = C1 e: plain PD
+feedback for comparison.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from fmu_glue import ServoSlave, Var
+from fmu_glue import SAMPLE_TIME, ServoSlave, State, Var, check_step
 
 
 class RepetitiveLaw:
@@ -61,6 +62,13 @@ class RepetitiveController(ServoSlave):
         Var("c2", "parameter", 1000.0, "V/m", "Compensator C2"),
         Var("N", "parameter", 2000, "", "Period of the reference in samples", 1, 10_000_000),
         Var("repetitive", "parameter", True, "", "Repetitive path on (off: plain C1 feedback)"),
+        SAMPLE_TIME,
+    )
+    state = (
+        State("delay_line", "N", path="_law.delay_line", description="v(k-N) ... v(k-1), a ring buffer (V)"),
+        State("head", path="_law.head", index_of="delay_line", description="Index of v(k-N)"),
+        State("filter_output", path="_law.filter_output", description="(q f)(k), one sample ahead (V)"),
+        State("last_error", path="_law.last_error", description="e(k-1) (m)"),
     )
 
     def prepare(self):
@@ -73,6 +81,6 @@ class RepetitiveController(ServoSlave):
     def _get_u(self):
         return self._law.output(self._get_e())
 
-    def do_step(self, current_time, step_size):
+    def step(self, current_time, step_size):
+        check_step(step_size, self.sample_time)
         self._law.advance(self._get_e())
-        return True

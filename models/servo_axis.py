@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from fmu_glue import ServoSlave, Var, experiment
+from fmu_glue import ServoSlave, State, Var, experiment
 
 
 def axis_matrices(n, m):
@@ -47,19 +47,17 @@ class ServoAxis(ServoSlave):
             0.0, exclusive_minimum=True),
         Var("m", "parameter", 701.0, "1/s", "Pole of G_m = n/(s + m) (x axis of the paper)", 0.0),
     )
+    state = (State("x", 2, description="[p, v] (mm, mm/s)"),)
 
     def prepare(self):
         self._step_size = None
         self._x = np.zeros(2)
-        self._publish()
 
-    def _publish(self):
+    def publish(self, time):
         self.p, self.v = self._x.tolist()
 
-    def do_step(self, current_time, step_size):
+    def step(self, current_time, step_size):
         if step_size != self._step_size:
             self._Ad, self._Bd = axis_step_matrices(self.n, self.m, step_size)
             self._step_size = step_size
         self._x = self._Ad @ self._x + self._Bd * self.u
-        self._publish()
-        return True

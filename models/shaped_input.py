@@ -24,12 +24,17 @@ Only numpy and scipy are imported: this module is packed into the reference FMU.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy import linalg, optimize
 
-_MAX_TERMS = 200
-_MAX_FREQUENCIES = 1000
+# The largest design initialisation finishes for in about 30 ms in C (100 frequencies, 20 terms),
+# and past which the least-squares problem of eq. 11 is too ill-conditioned for the twins to agree.
+_MAX_TERMS = 20
+_MAX_FREQUENCIES = 100
+_MAX_RHO = 1e6
+_MAX_OMEGA = 1e4  # rad/s
 
 # The paper gives neither; with the benchmark (omega_0 = 1, gamma = 10 %, n = 11, x_f = 10,
 # F_peak = 0.05, m = 2) these take 50.5 s (bang-bang: 40 s) and leave at most 0.2 % of the
@@ -63,8 +68,8 @@ def _check_gamma(gamma_pct: float) -> float:
 
 def _check_rho(rho: float) -> float:
     rho = float(rho)
-    if not (np.isfinite(rho) and rho >= 0.0):
-        raise ValueError(f"rho must be a finite number >= 0, got {rho!r}")
+    if not (np.isfinite(rho) and 0.0 <= rho <= _MAX_RHO):
+        raise ValueError(f"rho must be a finite number in [0, {_MAX_RHO:g}], got {rho!r}")
     return rho
 
 
@@ -96,24 +101,57 @@ def _terms(alphas: np.ndarray, tau: np.ndarray, order: int) -> np.ndarray:
     return body / a ** 2
 
 
-def _half_interval_nodes(max_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Legendre nodes and weights on [0, 1/2] and [1/2, 1] (the bang-bang target jumps at 1/2).
-
-    max_rate (rad per unit tau) sets the node count so that oscillatory integrands stay exact.
-    """
-    count = 64 + int(np.ceil(max_rate))
+@lru_cache(maxsize=8)
+def _half_interval_nodes(count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights, count on each of [0, 1/2] and [1/2, 1] (the bang-bang
+    target jumps at 1/2). Cached: leggauss costs count^3, and a design asks for one count."""
     x, w = np.polynomial.legendre.leggauss(count)
     half_x, half_w = 0.25 * (x + 1.0), 0.25 * w
     return np.concatenate([half_x, half_x + 0.5]), np.concatenate([half_w, half_w])
 
 
+def _fit_node_count(alphas: np.ndarray) -> int:
+    """Nodes enough that the fit's oscillatory integrands (up to alpha_L rad per unit tau) stay exact."""
+    return 64 + int(np.ceil(alphas[-1]))
+
+
+def _sinc(y: np.ndarray) -> np.ndarray:
+    """sin(y) / y, 1 at 0."""
+    safe = np.where(y == 0.0, 1.0, y)
+    return np.where(y == 0.0, 1.0, np.sin(safe) / safe)
+
+
+def _cubic_sinc(y: np.ndarray) -> np.ndarray:
+    """(sin y - y cos y) / y^3, by its series below |y| = 0.1, where the difference cancels."""
+    small = np.abs(y) < 0.1
+    y2 = y * y
+    series = 1.0 / 3.0 - y2 / 30.0 + y2 * y2 / 840.0 - y2 * y2 * y2 / 45360.0
+    safe = np.where(small, 1.0, y)
+    return np.where(small, series, (np.sin(safe) - safe * np.cos(safe)) / safe ** 3)
+
+
+def _exp_moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """int_0^1 exp(-j x tau) dtau and int_0^1 tau exp(-j x tau) dtau, written about tau = 1/2 so
+    that neither cancels near x = 0."""
+    y = 0.5 * x
+    phase = np.exp(-1j * y)
+    return phase * _sinc(y), phase * (0.5 * _sinc(y) - 0.5j * y * _cubic_sinc(y))
+
+
 def _term_transforms(alphas: np.ndarray, big_omega: np.ndarray) -> np.ndarray:
-    """Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, shape big_omega.shape + alphas.shape."""
-    big_omega = np.asarray(big_omega, dtype=float)
-    tau, w = _half_interval_nodes(max(float(np.max(np.abs(big_omega), initial=0.0)), float(alphas[-1])))
-    basis = _terms(alphas, tau, 0)
-    phase = np.exp(-1j * np.multiply.outer(big_omega, tau))
-    return (phase * w) @ basis
+    """Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, shape big_omega.shape + alphas.shape.
+
+    In closed form from the moments of exp(-j x tau) (sin and cos as exponentials at Omega -/+
+    alpha_i), so the cost does not grow with Omega: a quadrature would need nodes in proportion
+    to it (and lost accuracy there: 3e-11 relative at Omega = 300, 2e-10 here at 2000).
+    """
+    omega = np.asarray(big_omega, dtype=float)[..., None]
+    a = alphas
+    zeroth, first = _exp_moments(omega)
+    below, _ = _exp_moments(omega - a)
+    above, _ = _exp_moments(omega + a)
+    sine, cosine = -0.5j * (below - above), 0.5 * (below + above)
+    return (a * (0.5 * zeroth - first) + sine - 0.5 * a * cosine) / a ** 2
 
 
 def shape_coefficients(alphas: np.ndarray, big_omegas: np.ndarray, rho: float) -> np.ndarray:
@@ -125,7 +163,7 @@ def shape_coefficients(alphas: np.ndarray, big_omegas: np.ndarray, rho: float) -
     """
     rho = _check_rho(rho)
     big_omegas = np.asarray(big_omegas, dtype=float)
-    tau, w = _half_interval_nodes(float(alphas[-1]))
+    tau, w = _half_interval_nodes(_fit_node_count(alphas))
     sqrt_w = np.sqrt(w)[:, None]
     fit_rows = sqrt_w * _terms(alphas, tau, 0)
     fit_target = np.sqrt(w) * np.where(tau < 0.5, 1.0, -1.0)
@@ -257,6 +295,8 @@ def bang_bang_input(travel: float, peak_force: float, mass: float) -> BangBangIn
 def suppressed_band(omega_0: float, gamma_pct: float, n_frequencies: int) -> np.ndarray:
     """The n frequencies of eq. 11, evenly spaced over omega_0 (1 -/+ gamma/100) inclusive, in rad/s."""
     omega_0 = _check_positive("omega_0", omega_0)
+    if omega_0 > _MAX_OMEGA:
+        raise ValueError(f"omega_0 must be at most {_MAX_OMEGA:g} rad/s, got {omega_0!r}")
     gamma_pct = _check_gamma(gamma_pct)
     n_frequencies = _check_count("n_frequencies", n_frequencies, _MAX_FREQUENCIES)
     if n_frequencies == 1:
@@ -269,10 +309,10 @@ def shaped_input(omega_0: float, gamma_pct: float, n_frequencies: int, travel: f
                  rho: float = DEFAULT_RHO) -> ShapedInput:
     """Design the eq. 10 force profile that minimises eq. 11, scaled to peak_force and travel.
 
-    omega_0: centre of the suppressed band, rad/s (> 0). gamma_pct: band half-width in % of
-    omega_0, in (0, 100). n_frequencies: n of eq. 11, in [1, 1000]. travel: x_f in m (> 0).
+    omega_0: centre of the suppressed band, rad/s, in (0, 1e4]. gamma_pct: band half-width in %
+    of omega_0, in (0, 100). n_frequencies: n of eq. 11, in [1, 100]. travel: x_f in m (> 0).
     peak_force: F_peak in N (> 0). mass: moving mass in kg (> 0), m1 + m2 for the two-mass
-    plant. n_terms: L of eq. 10, in [1, 200]. rho: eq. 11 weight (>= 0).
+    plant. n_terms: L of eq. 10, in [1, 20]. rho: eq. 11 weight, in [0, 1e6].
 
     The move time T_f enters eq. 11 through the dimensionless frequencies w_k T_f, so it is
     found as the shortest T_f at which the shaped, peak-scaled force travels x_f: a root of

@@ -9,15 +9,13 @@
  * mass, travels x_f (a bracket grown by 5 %, then brentq).
  *
  * The Python twin evaluates its profile a block of 1000 samples at a time (to save numpy
- * overhead) on the grid t0 + h j, and answers a time within 1e-9 h of that grid with the grid
- * point's value. Here each output is the profile's value at the same grid point, computed when
- * asked: the bang-bang force jumps at T_f / 2 and T_f, which paper 001's benchmark puts on the
- * 1 ms grid, so a time one rounding away from the grid point would give the other side's value.
+ * overhead) on the grid origin + spacing j, j < 1000, and answers a time within 1e-9 spacing of
+ * that grid with the grid point's value; the grid is the internal state. Here each output is the
+ * profile's value at the same grid point, computed when asked: the bang-bang force jumps at
+ * T_f / 2 and T_f, which paper 001's benchmark puts on the 1 ms grid, so a time one rounding away
+ * from the grid point would give the other side's value.
  *
  * Outputs from t = 0, the start of the move: F_ref (N), r (m), v_ref (m/s), move_time (s).
- *
- * Saved state: 3 doubles, the time of the published outputs (a grid point), the grid's origin
- * t0 and its spacing h (> 0); the design follows from the parameters.
  */
 #include <math.h>
 #include <stdio.h>
@@ -27,26 +25,14 @@
 #include "model_info.h"
 #include "native_math.h"
 
-#define MAX_TERMS 200
-#define MAX_FREQUENCIES 1000
+#define MAX_TERMS 20       /* shaped_input._MAX_TERMS, the declared range's upper end */
+#define MAX_FREQUENCIES 100 /* shaped_input._MAX_FREQUENCIES */
 #define BLOCK 1000                /* shaped_reference._BLOCK: samples on one grid */
 #define FIRST_SPACING 1e-3        /* fmu_glue.COMMUNICATION_STEP: the first grid's spacing */
 
 typedef struct {
-    const Instance *instance;
-    int shaped, n, n_terms;
-    double omega_0, gamma, rho, x_f, F_peak, mass;
-    double start_time;
-    int initialising;
-    /* the design, and the parameters it was made for */
     double alphas[MAX_TERMS], coefficients[MAX_TERMS]; /* coefficients in N */
-    double move_time;
-    int designed, designed_shaped, designed_n, designed_n_terms;
-    double designed_for[6]; /* omega_0, gamma, rho, x_f, F_peak, mass */
-    double grid_origin, grid_spacing; /* the Python twin's current block: t0, h */
-    /* published */
-    double time, F_ref, v_ref, r;
-} Model;
+} Derived;
 
 /* --- eq. 10 and its integrals ------------------------------------------------------------- */
 
@@ -116,19 +102,18 @@ static void ramp_sine_alphas(int count, double *alphas)
                                      NULL);
 }
 
-/* The nodes and weights of _half_interval_nodes(max_rate): Gauss-Legendre of order
- * 64 + ceil(max_rate) on [0, 1/2] and on [1/2, 1], with the terms term_i(tau_k) of the design's
- * alphas there, kept for the next call of the same order: the move time's search asks for the
- * same orders some forty times, and neither the nodes nor the terms depend on the move time. */
+/* The nodes and weights of _half_interval_nodes(count): Gauss-Legendre of order count on [0, 1/2]
+ * and on [1/2, 1], with the terms term_i(tau_k) of the design's alphas there, made once per design:
+ * the move time's search asks for them some forty times, and they do not depend on the move time. */
 typedef struct {
     int order, count;  /* count = 2 * order nodes */
     double *tau, *w;   /* count each */
     double *terms;     /* count * L: term_i(tau_k) at terms[k * L + i] */
 } Nodes;
 
-static int half_interval_nodes(double max_rate, const double *alphas, int L, Nodes *cache)
+static int half_interval_nodes(const double *alphas, int L, Nodes *cache)
 {
-    int order = 64 + (int)ceil(max_rate), i, k;
+    int order = 64 + (int)ceil(alphas[L - 1]), i, k; /* _fit_node_count: alpha_L < 130 for L <= 20 */
     double *block;
     if (cache->order == order)
         return 1;
@@ -155,12 +140,69 @@ static int half_interval_nodes(double max_rate, const double *alphas, int L, Nod
     return 1;
 }
 
+/* --- eq. 10's terms' transforms in closed form (shaped_input._term_transforms) ------------------ */
+
+typedef struct {
+    double re, im;
+} Complex;
+
+static Complex product(Complex a, Complex b)
+{
+    Complex z;
+    z.re = a.re * b.re - a.im * b.im;
+    z.im = a.re * b.im + a.im * b.re;
+    return z;
+}
+
+static double sinc(double y) { return y == 0.0 ? 1.0 : sin(y) / y; }
+
+/* (sin y - y cos y) / y^3, by its series below |y| = 0.1, where the difference cancels */
+static double cubic_sinc(double y)
+{
+    double y2 = y * y;
+    if (fabs(y) < 0.1)
+        return 1.0 / 3.0 - y2 / 30.0 + y2 * y2 / 840.0 - y2 * y2 * y2 / 45360.0;
+    return (sin(y) - y * cos(y)) / (y * y * y);
+}
+
+/* _exp_moments: int_0^1 exp(-j x tau) dtau (zeroth) and int_0^1 tau exp(-j x tau) dtau (first) */
+static void exp_moments(double x, Complex *zeroth, Complex *first)
+{
+    double y = 0.5 * x, s = sinc(y);
+    Complex phase, weights;
+    phase.re = cos(y);
+    phase.im = -sin(y);
+    zeroth->re = phase.re * s;
+    zeroth->im = phase.im * s;
+    if (first != NULL) {
+        weights.re = 0.5 * s;
+        weights.im = -(0.5 * y * cubic_sinc(y));
+        *first = product(phase, weights);
+    }
+}
+
+/* Gamma(Omega) of the term of alpha a, from the moments at Omega (zeroth, first) */
+static Complex term_transform(double a, double omega, Complex zeroth, Complex first)
+{
+    Complex below, above, z;
+    double sine_re, sine_im, cosine_re, cosine_im;
+    exp_moments(omega - a, &below, NULL);
+    exp_moments(omega + a, &above, NULL);
+    sine_re = 0.5 * (below.im - above.im); /* -j (below - above) / 2 */
+    sine_im = -0.5 * (below.re - above.re);
+    cosine_re = 0.5 * (below.re + above.re);
+    cosine_im = 0.5 * (below.im + above.im);
+    z.re = (a * (0.5 * zeroth.re - first.re) + sine_re - 0.5 * a * cosine_re) / (a * a);
+    z.im = (a * (0.5 * zeroth.im - first.im) + sine_im - 0.5 * a * cosine_im) / (a * a);
+    return z;
+}
+
 typedef struct {
     const double *alphas, *band;
     int terms, frequencies;
     double rho, x_f, F_peak, mass;
     double *scratch_coefficients;
-    Nodes fit_nodes, spectral_nodes;
+    Nodes fit_nodes;
     double *peak_terms; /* term_i at peak_abs' grid, (20 L + 401) * L */
     int failed; /* out of memory or a rank-deficient least-squares problem */
 } Design;
@@ -169,46 +211,31 @@ typedef struct {
 static int shape_coefficients(Design *d, double move_time, double *coefficients)
 {
     const int L = d->terms, n = d->frequencies;
-    const Nodes *fit = &d->fit_nodes, *spectral = &d->spectral_nodes;
-    double *matrix, *target, *re, *im;
-    double max_omega = 0.0, root_rho = sqrt(d->rho);
+    const Nodes *fit = &d->fit_nodes;
+    double *matrix, *target, root_rho = sqrt(d->rho);
     int rows, i, j, k, ok;
 
-    for (k = 0; k < n; k++)
-        max_omega = fmax(max_omega, fabs(d->band[k] * move_time));
-    if (!half_interval_nodes(d->alphas[L - 1], d->alphas, L, &d->fit_nodes)
-        || !half_interval_nodes(fmax(max_omega, d->alphas[L - 1]), d->alphas, L, &d->spectral_nodes))
+    if (!half_interval_nodes(d->alphas, L, &d->fit_nodes))
         return 0;
     rows = fit->count + 2 * n;
-    /* the least-squares matrix and target, then one frequency's transforms (real, imaginary) */
-    matrix = malloc(((size_t)rows * (size_t)(L + 1) + 2 * (size_t)L) * sizeof *matrix);
+    matrix = malloc((size_t)rows * (size_t)(L + 1) * sizeof *matrix);
     if (!matrix)
         return 0;
     target = matrix + (size_t)rows * (size_t)L;
-    re = target + rows;
-    im = re + L;
     for (k = 0; k < fit->count; k++) {
         double root_w = sqrt(fit->w[k]);
         for (i = 0; i < L; i++)
             matrix[k * L + i] = root_w * fit->terms[k * L + i];
         target[k] = root_w * (fit->tau[k] < 0.5 ? 1.0 : -1.0);
     }
-    /* Gamma_i(Omega) = int_0^1 term_i(tau) exp(-j Omega tau) dtau, as (phase * w) @ basis */
     for (j = 0; j < n; j++) {
         double omega = d->band[j] * move_time, weight = root_rho * omega;
-        for (i = 0; i < L; i++)
-            re[i] = im[i] = 0.0;
-        for (k = 0; k < spectral->count; k++) {
-            double phase = omega * spectral->tau[k];
-            double cosine = cos(phase) * spectral->w[k], sine = -sin(phase) * spectral->w[k];
-            for (i = 0; i < L; i++) {
-                re[i] += cosine * spectral->terms[k * L + i];
-                im[i] += sine * spectral->terms[k * L + i];
-            }
-        }
+        Complex zeroth, first;
+        exp_moments(omega, &zeroth, &first);
         for (i = 0; i < L; i++) {
-            matrix[(fit->count + j) * L + i] = weight * re[i];
-            matrix[(fit->count + n + j) * L + i] = weight * im[i];
+            Complex gamma = term_transform(d->alphas[i], omega, zeroth, first);
+            matrix[(fit->count + j) * L + i] = weight * gamma.re;
+            matrix[(fit->count + n + j) * L + i] = weight * gamma.im;
         }
         target[fit->count + j] = target[fit->count + n + j] = 0.0;
     }
@@ -427,284 +454,77 @@ int shaped_design(const Instance *instance, int n_terms, int n, double omega_0, 
     d.scratch_coefficients = scratch;
     ok = move_time_search(instance, &d, coefficients, move_time);
     free(d.fit_nodes.tau);
-    free(d.spectral_nodes.tau);
     free(d.peak_terms);
     return ok;
 }
 
 /* --- the profile at a time ----------------------------------------------------------------- */
 
-static void evaluate(Model *p, double t)
+/* F_ref, v_ref and r at t (s) */
+static void evaluate(Model *m, double t)
 {
-    double T = p->move_time;
-    p->time = t;
-    if (!p->shaped) { /* BangBangInput */
-        double half = 0.5 * T, accel = p->F_peak / p->mass, clipped = fmin(fmax(t, 0.0), T);
-        p->F_ref = t >= 0.0 && t < half ? p->F_peak : t >= half && t < T ? -p->F_peak : 0.0;
-        p->v_ref = p->F_peak / p->mass * (clipped < half ? clipped : T - clipped);
-        p->r = clipped < half ? 0.5 * accel * (clipped * clipped)
-                              : p->x_f - 0.5 * accel * ((T - clipped) * (T - clipped));
-    } else {            /* ShapedInput */
+    const Derived *d = m->derived;
+    ModelVariables *v = &m->v;
+    double T = v->move_time;
+    if (!v->shaped) { /* BangBangInput */
+        double half = 0.5 * T, accel = v->F_peak / v->mass, clipped = fmin(fmax(t, 0.0), T);
+        v->F_ref = t >= 0.0 && t < half ? v->F_peak : t >= half && t < T ? -v->F_peak : 0.0;
+        v->v_ref = v->F_peak / v->mass * (clipped < half ? clipped : T - clipped);
+        v->r = clipped < half ? 0.5 * accel * (clipped * clipped) : v->x_f - 0.5 * accel * ((T - clipped) * (T - clipped));
+    } else {          /* ShapedInput */
         double tau = fmin(fmax(t / T, 0.0), 1.0), force = 0.0, velocity = 0.0, position = 0.0;
         if (t >= 0.0 && t <= T)
-            series3(p->alphas, p->coefficients, p->n_terms, tau, &force, &velocity, &position);
-        p->F_ref = force;
-        p->v_ref = t < T ? T / p->mass * velocity : 0.0;
-        p->r = t >= T ? p->x_f : t >= 0.0 ? T * T / p->mass * position : 0.0;
+            series3(d->alphas, d->coefficients, v->n_terms, tau, &force, &velocity, &position);
+        v->F_ref = force;
+        v->v_ref = t < T ? T / v->mass * velocity : 0.0;
+        v->r = t >= T ? v->x_f : t >= 0.0 ? T * T / v->mass * position : 0.0;
     }
 }
 
-/* ProfileLookahead.at: the grid point of time, or a new grid from time with this spacing. As
- * there, a spacing within 1e-9 of the grid's finds the point, which stays the grid's own: hosts
- * that step to start + n h pass spacings that differ in the last bits. */
-static void publish(Model *p, double time, double spacing)
+/* ProfileLookahead._index: the grid point of time, or -1 when time is off the grid */
+static double grid_index(const ModelState *s, double time)
 {
-    if (fabs(spacing - p->grid_spacing) <= 1e-9 * spacing) {
-        double index = round((time - p->grid_origin) / spacing);
-        if (index >= 0 && index < BLOCK) {
-            double point = p->grid_origin + p->grid_spacing * index;
-            if (fabs(point - time) <= 1e-9 * spacing) {
-                evaluate(p, point);
-                return;
-            }
-        }
-    }
-    p->grid_origin = time;
-    p->grid_spacing = spacing;
-    evaluate(p, time);
+    double ratio = s->grid_spacing > 0.0 ? (time - s->grid_origin) / s->grid_spacing : NAN, index;
+    if (!(ratio > -1.0 && ratio < BLOCK))
+        return -1.0;
+    index = nearbyint(ratio); /* Python's round(): halves to even */
+    return index >= 0.0 && index < BLOCK && fabs(s->grid_origin + s->grid_spacing * index - time) <= 1e-9 * s->grid_spacing
+               ? index
+               : -1.0;
 }
 
-/* whether the design in p was made for p's parameters: entering and leaving initialisation
- * both prepare, and a shaped design costs milliseconds */
-static int designed_for_parameters(const Model *p)
+int model_derive(Model *m)
 {
-    const double now[6] = {p->omega_0, p->gamma, p->rho, p->x_f, p->F_peak, p->mass};
-    int i;
-    if (!p->designed || p->designed_shaped != p->shaped || p->designed_n != p->n
-        || p->designed_n_terms != p->n_terms)
+    ModelVariables *v = &m->v;
+    Derived *d = m->derived = model_memory(m, sizeof *d);
+    if (d == NULL)
         return 0;
-    for (i = 0; i < 6; i++)
-        if (now[i] != p->designed_for[i])
+    if (v->shaped) {
+        if (!shaped_design(m->instance, v->n_terms, v->n, v->omega_0, v->gamma, v->rho, v->x_f, v->F_peak, v->mass,
+                           d->alphas, d->coefficients, &v->move_time))
             return 0;
-    return 1;
-}
-
-static int prepare(Model *p)
-{
-    if (!designed_for_parameters(p)) {
-        p->designed = 0;
-        if (p->shaped) {
-            if (!shaped_design(p->instance, p->n_terms, p->n, p->omega_0, p->gamma, p->rho, p->x_f,
-                               p->F_peak, p->mass, p->alphas, p->coefficients, &p->move_time))
-                return 0;
-        } else {
-            p->move_time = 2.0 * sqrt(p->x_f * p->mass / p->F_peak);
-        }
-        p->designed = 1;
-        p->designed_shaped = p->shaped;
-        p->designed_n = p->n;
-        p->designed_n_terms = p->n_terms;
-        p->designed_for[0] = p->omega_0;
-        p->designed_for[1] = p->gamma;
-        p->designed_for[2] = p->rho;
-        p->designed_for[3] = p->x_f;
-        p->designed_for[4] = p->F_peak;
-        p->designed_for[5] = p->mass;
+    } else {
+        v->move_time = 2.0 * sqrt(v->x_f * v->mass / v->F_peak);
     }
-    p->grid_spacing = 0.0; /* a new design starts a new grid */
-    publish(p, p->start_time, FIRST_SPACING);
+    m->s.grid_origin = m->start_time;
+    m->s.grid_spacing = FIRST_SPACING;
     return 1;
 }
 
-int model_instantiate(Instance *instance, const char *resources, void **model)
+/* ProfileLookahead.follow: a step of another spacing, or to a time off the grid, starts a new grid */
+int model_step(Model *m, double time, double h)
 {
-    Model *p = calloc(1, sizeof *p);
-    (void)resources;
-    if (!p) {
-        layer_log(instance, 3, "out of memory");
-        return 0;
-    }
-    p->instance = instance;
-    p->shaped = START_shaped;
-    p->omega_0 = START_omega_0;
-    p->gamma = START_gamma;
-    p->n = START_n;
-    p->n_terms = START_n_terms;
-    p->rho = START_rho;
-    p->x_f = START_x_f;
-    p->F_peak = START_F_peak;
-    p->mass = START_mass;
-    *model = p;
-    return 1;
-}
-
-void model_free(void *model) { free(model); }
-
-int model_setup_experiment(void *model, double start_time)
-{
-    ((Model *)model)->start_time = start_time;
-    return 1;
-}
-
-int model_enter_initialization(void *model)
-{
-    Model *p = model;
-    p->initialising = 1;
-    return prepare(p);
-}
-
-int model_exit_initialization(void *model)
-{
-    Model *p = model;
-    p->initialising = 0;
-    return prepare(p);
-}
-
-int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
-{
-    Model *p = model;
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        switch (vr[i]) {
-        case VR_F_ref: value[i] = p->F_ref; break;
-        case VR_r: value[i] = p->r; break;
-        case VR_v_ref: value[i] = p->v_ref; break;
-        case VR_move_time: value[i] = p->move_time; break;
-        case VR_omega_0: value[i] = p->omega_0; break;
-        case VR_gamma: value[i] = p->gamma; break;
-        case VR_rho: value[i] = p->rho; break;
-        case VR_x_f: value[i] = p->x_f; break;
-        case VR_F_peak: value[i] = p->F_peak; break;
-        case VR_mass: value[i] = p->mass; break;
-        default:
-            layer_log(p->instance, 3, "no Real variable has value reference %u", vr[i]);
-            return 0;
-        }
+    double end = time + h;
+    if (fabs(h - m->s.grid_spacing) > 1e-9 * h || grid_index(&m->s, end) < 0.0) {
+        m->s.grid_origin = end;
+        m->s.grid_spacing = h;
     }
     return 1;
 }
 
-int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
+int model_outputs(Model *m, double time)
 {
-    Model *p = model;
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        switch (vr[i]) {
-        case VR_omega_0: p->omega_0 = value[i]; break;
-        case VR_gamma: p->gamma = value[i]; break;
-        case VR_rho: p->rho = value[i]; break;
-        case VR_x_f: p->x_f = value[i]; break;
-        case VR_F_peak: p->F_peak = value[i]; break;
-        case VR_mass: p->mass = value[i]; break;
-        default:
-            layer_log(p->instance, 3, "no settable Real variable has value reference %u", vr[i]);
-            return 0;
-        }
-    }
-    return nvr > 0 && p->initialising ? prepare(p) : 1;
-}
-
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    Model *p = model;
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] == VR_n)
-            value[i] = p->n;
-        else if (vr[i] == VR_n_terms)
-            value[i] = p->n_terms;
-        else {
-            layer_log(p->instance, 3, "no Integer variable has value reference %u", vr[i]);
-            return 0;
-        }
-    }
-    return 1;
-}
-
-int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    Model *p = model;
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] == VR_n)
-            p->n = value[i];
-        else if (vr[i] == VR_n_terms)
-            p->n_terms = value[i];
-        else {
-            layer_log(p->instance, 3, "no settable Integer variable has value reference %u", vr[i]);
-            return 0;
-        }
-    }
-    return nvr > 0 && p->initialising ? prepare(p) : 1;
-}
-
-int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    Model *p = model;
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] != VR_shaped) {
-            layer_log(p->instance, 3, "no Boolean variable has value reference %u", vr[i]);
-            return 0;
-        }
-        value[i] = p->shaped;
-    }
-    return 1;
-}
-
-int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    Model *p = model;
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] != VR_shaped) {
-            layer_log(p->instance, 3, "no Boolean variable has value reference %u", vr[i]);
-            return 0;
-        }
-        p->shaped = value[i] != 0;
-    }
-    return nvr > 0 && p->initialising ? prepare(p) : 1;
-}
-
-int model_do_step(void *model, double time, double h)
-{
-    publish(model, time + h, h);
-    return 1;
-}
-
-int model_save_state(void *model, StateBuffer *buffer)
-{
-    Model *p = model;
-    if (state_put_double(buffer, p->time) && state_put_double(buffer, p->grid_origin)
-        && state_put_double(buffer, p->grid_spacing))
-        return 1;
-    layer_log(p->instance, 3, "out of memory saving the state");
-    return 0;
-}
-
-int model_load_state(void *model, const unsigned char *data, size_t size)
-{
-    static const char *const names[3] = {"time", "grid origin", "grid spacing"};
-    Model *p = model;
-    StateReader reader;
-    double values[3];
-    int i;
-    if (!state_check_size(p->instance, MODEL_IDENTIFIER, STATE_SIZE(3, 0), size))
-        return 0;
-    reader.data = data;
-    reader.size = size;
-    reader.position = 0;
-    for (i = 0; i < 3; i++)
-        values[i] = state_get_double(&reader);
-    if (!state_check_finite(p->instance, MODEL_IDENTIFIER, values, names, 3))
-        return 0;
-    if (!(values[2] > 0.0)) {
-        layer_log(p->instance, 3, "%s state: grid spacing %g s is not > 0", MODEL_IDENTIFIER,
-                  values[2]);
-        return 0;
-    }
-    p->grid_origin = values[1];
-    p->grid_spacing = values[2];
-    evaluate(p, values[0]);
+    double index = grid_index(&m->s, time);
+    evaluate(m, index < 0.0 ? time : m->s.grid_origin + m->s.grid_spacing * index);
     return 1;
 }

@@ -17,44 +17,58 @@ terms; rho = 100) and their effect are described in ``shaped_input``.
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
 
-from fmu_glue import COMMUNICATION_STEP, ServoSlave, Var, experiment
+from fmu_glue import COMMUNICATION_STEP, ServoSlave, State, Var, experiment
 from shaped_input import DEFAULT_RHO, DEFAULT_TERMS, bang_bang_input, shaped_input
 
 _BLOCK = 1000  # samples of the profile evaluated at once
 
 
 class ProfileLookahead:
-    """Force, velocity and position of a profile on the grid t, t + h, ..., a block at a time.
+    """Force, velocity and position of a profile on a grid origin + spacing k, k < 1000.
 
     Why: evaluating the profile one sample at a time costs about 70 us of numpy overhead per
-    step, twice what the rest of a closed loop costs; a block costs about 1 us per sample. A time
-    off the current block's grid (another step size, a jump) starts a new block there, so the
-    values are those of the profile at the asked time for any sequence of steps.
+    step, twice what the rest of a closed loop costs; a block of the grid costs about 1 us per
+    sample. A time within 1e-9 spacing of a grid point gets that point's values (hosts that step
+    to start + n h pass times that differ in the last bits, and the bang-bang force jumps on the
+    grid); a step to a time off the grid, or of another spacing, starts a new grid there.
+    ``origin`` and ``spacing`` are the saved state; the block follows from them.
     """
 
-    def __init__(self, profile):
+    def __init__(self, profile, origin: float, spacing: float):
         self._profile = profile
-        self._times: list[float] = []
-        self._values: list[list[float]] = []
-        self._step = 0.0
+        self.origin, self.spacing = origin, spacing
+        self._block = None  # (origin, spacing, values) of the block evaluated last
 
-    def at(self, time: float, step: float) -> list[float]:
-        """[F_ref (N), v_ref (m/s), r (m)] at time (s); step (s): the spacing of the next times."""
-        if self._times and abs(step - self._step) <= 1e-9 * step:
-            index = round((time - self._times[0]) / step)
-            if 0 <= index < len(self._times) and abs(self._times[index] - time) <= 1e-9 * step:
-                return self._values[index]
-        self._step = step
-        times = time + step * np.arange(_BLOCK)
+    def _index(self, time: float):
+        ratio = (time - self.origin) / self.spacing if self.spacing > 0.0 else math.nan
+        if not -1.0 < ratio < _BLOCK:
+            return None
+        index = round(ratio)
+        point = self.origin + self.spacing * index
+        return index if 0 <= index < _BLOCK and abs(point - time) <= 1e-9 * self.spacing else None
+
+    def follow(self, time: float, step: float) -> None:
+        """The grid of a step to time (s) of this spacing (s)."""
+        if abs(step - self.spacing) > 1e-9 * step or self._index(time) is None:
+            self.origin, self.spacing = time, step
+
+    def at(self, time: float) -> list[float]:
+        """[F_ref (N), v_ref (m/s), r (m)] at time (s), or at its grid point."""
+        index = self._index(time)
+        if index is None:
+            return self._evaluate(np.array([time]))[0]
+        if self._block is None or self._block[:2] != (self.origin, self.spacing):
+            self._block = (self.origin, self.spacing, self._evaluate(self.origin + self.spacing * np.arange(_BLOCK)))
+        return self._block[2][index]
+
+    def _evaluate(self, times):
         profile = self._profile
-        self._values = np.column_stack([profile.force(times), profile.velocity(times),
-                                        profile.position(times)]).tolist()
-        self._times = times.tolist()
-        return self._values[0]
+        return np.column_stack([profile.force(times), profile.velocity(times), profile.position(times)]).tolist()
 
 
 @lru_cache(maxsize=16)
@@ -82,15 +96,15 @@ class ShapedReference(ServoSlave):
         Var("shaped", "parameter", True, "",
             "true: shaped profile of eqs. 10-11; false: bang-bang of the same peak force and travel"),
         Var("omega_0", "parameter", 1.0, "rad/s", "Centre of the band emptied of energy",
-            0.0, exclusive_minimum=True),
+            0.0, 1e4, exclusive_minimum=True),
         Var("gamma", "parameter", 10.0, "%", "Half-width of the band in % of omega_0, in (0, 100)",
             0.0, 100.0, exclusive_minimum=True, exclusive_maximum=True),
         Var("n", "parameter", 11, "", "Number of frequencies of eq. 11 spread evenly over the band",
-            1, 1000),
+            1, 100),
         Var("n_terms", "parameter", DEFAULT_TERMS, "", "Number L of ramped-sinusoid terms of eq. 10",
-            1, 200),
+            1, 20),
         Var("rho", "parameter", DEFAULT_RHO, "1",
-            "Weight of the band energy against time optimality in eq. 11", 0.0),
+            "Weight of the band energy against time optimality in eq. 11", 0.0, 1e6),
         Var("x_f", "parameter", 10.0, "m", "Travel of the move", 0.0, exclusive_minimum=True),
         Var("F_peak", "parameter", 0.05, "N", "Peak force of the profile (F_max of the benchmark)",
             0.0, exclusive_minimum=True),
@@ -98,22 +112,18 @@ class ShapedReference(ServoSlave):
             0.0, exclusive_minimum=True),
     )
 
-    _start_time = 0.0
-
-    def setup_experiment(self, start_time, stop_time, tolerance):
-        self._start_time = start_time
+    state = (State("grid_origin", path="_lookahead.origin", description="Time of the grid's first point (s)"),
+             State("grid_spacing", path="_lookahead.spacing", description="Spacing of the grid (s)"))
 
     def prepare(self):
         profile = design_profile(bool(self.shaped), float(self.omega_0), float(self.gamma), int(self.n),
                                  int(self.n_terms), float(self.rho), float(self.x_f),
                                  float(self.F_peak), float(self.mass))
         self.move_time = float(profile.move_time)
-        self._lookahead = ProfileLookahead(profile)
-        self._publish(self._start_time, COMMUNICATION_STEP)
+        self._lookahead = ProfileLookahead(profile, self._start_time, COMMUNICATION_STEP)
 
-    def _publish(self, time, step):
-        self.F_ref, self.v_ref, self.r = self._lookahead.at(time, step)
+    def publish(self, time):
+        self.F_ref, self.v_ref, self.r = self._lookahead.at(time)
 
-    def do_step(self, current_time, step_size):
-        self._publish(current_time + step_size, step_size)
-        return True
+    def step(self, current_time, step_size):
+        self._lookahead.follow(current_time + step_size, step_size)

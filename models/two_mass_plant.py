@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-from fmu_glue import ServoSlave, Var, experiment
+from fmu_glue import ServoSlave, State, Var, experiment
 
 
 def plant_matrices(m1, m2, k1, k2, k3, c1, c2, c3, M):
@@ -67,24 +67,22 @@ class TwoMassPlant(ServoSlave):
         Var("limit_enabled", "parameter", False, "", "Clip u to +/- u_max (off in the paper)"),
         Var("u_max", "parameter", 5.0, "V", "Motor driver input limit", 0.0, exclusive_minimum=True),
     )
+    state = (State("x", 4, description="[x1, v1, x2, v2] (m, m/s)"),)
 
     def prepare(self):
         self._A, self._B = plant_matrices(self.m1, self.m2, self.k1, self.k2, self.k3,
                                           self.c1, self.c2, self.c3, self.M)
         self._step_size = None
         self._x = np.array([self.x1_start, 0.0, self.x2_start, 0.0])
-        self._publish()
 
-    def _publish(self):
+    def publish(self, time):
         self.x1, self.v1, self.x2, self.v2 = self._x.tolist()
 
     def _get_u_applied(self):
         return limit_input(self.u, self.limit_enabled, self.u_max)
 
-    def do_step(self, current_time, step_size):
+    def step(self, current_time, step_size):
         if step_size != self._step_size:
             self._Ad, self._Bd = zoh_step_matrices(self._A, self._B, step_size)
             self._step_size = step_size
         self._x = self._Ad @ self._x + self._Bd * self._get_u_applied()
-        self._publish()
-        return True

@@ -23,6 +23,7 @@ import base64
 import math
 import os
 import pickle
+import struct
 import subprocess
 import sys
 import zipfile
@@ -35,6 +36,7 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fault_campaign import run_in_subprocess  # noqa: E402
+import saved_state  # noqa: E402
 
 FULL = os.environ.get("FAULT_CAMPAIGN") == "full"
 FMUS = ["TwoMassPlant", "RepetitiveController", "LQController", "PeriodicReference", "ServoAxis",
@@ -212,10 +214,18 @@ def test_another_fmus_state_and_a_truncated_state_are_refused_naming_why(unpacke
     own = _saved_bytes(unpacked, "TwoMassPlant")
     results = _run(unpacked, "TwoMassPlant", START + [["deserialize", base64.b64encode(own[:-7]).decode()]])
     assert results[-1]["status"] == 3 and "declares" in results[-1]["messages"][0]
-    tampered = own.replace(b'"float"', b'"flaot"', 1)
-    results = _run(unpacked, "TwoMassPlant", START + [["deserialize", base64.b64encode(tampered).decode()]])
+    flipped = bytearray(own)
+    flipped[-3] ^= 0x10  # one bit of the payload
+    results = _run(unpacked, "TwoMassPlant", START + [["deserialize", base64.b64encode(bytes(flipped)).decode()]])
     assert results[-1]["status"] == 3
-    assert any("is not a saved value" in m for m in results[-1]["messages"]), results[-1]["messages"]
+    assert "it was altered (its checksum does not match its bytes)" in results[-1]["messages"][0]
+    payload = bytearray(saved_state.payload(own))
+    payload[24:32] = struct.pack("<d", -1.0)  # m1, after the flags, the start time and u
+    crafted = saved_state.sealed(own, bytes(payload))
+    results = _run(unpacked, "TwoMassPlant", START + [["deserialize", base64.b64encode(crafted).decode()]])
+    assert results[-1]["status"] == 3
+    assert any("TwoMassPlant state: m1 = -1 kg is out of range; allowed: (0, inf] kg" in m
+               for m in results[-1]["messages"]), results
 
 
 def _saved_bytes(unpacked, name):

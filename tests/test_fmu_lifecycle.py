@@ -363,21 +363,14 @@ PROBE_HOST = textwrap.dedent("""
     fmu.setReal([vr["x"], vr["gain"]], [1.5, 4.0])
     out["values"] = [fmu.getString([vr["label"]])[0].decode(), fmu.getInteger([vr["fail_step"]])[0],
                      fmu.getBoolean([vr["enabled"]])[0], fmu.getReal([vr["y"]])[0]]
-    saved = fmu.getFMUstate()
-    fmu.doStep(0.0, 1e-3); fmu.doStep(1e-3, 1e-3)
-    serialized = fmu.serializeFMUstate(saved)
-    fmu.setFMUstate(saved)
-    steps_after_restore = fmu.getInteger([vr["steps"]])[0]
-    fmu.doStep(0.0, 1e-3)
-    restored = fmu.deSerializeFMUstate(serialized)
-    fmu.setFMUstate(restored)
-    out["state"] = [steps_after_restore, fmu.getInteger([vr["steps"]])[0]]
-    fmu.freeFMUstate(saved); fmu.freeFMUstate(restored)
     def fresh():  # each failure leaves the instance in the error state, where only reset helps
         fmu.reset()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
+    del log[:]
+    out["state"] = [status_of(fmu.getFMUstate), [m for s, c, m in log if s >= 3]]
+    fresh()
     for k in range(3):
         fmu.doStep(k * 1e-3, 1e-3)
     out["failing_step"] = status_of(fmu.doStep, 3e-3, 1e-3)
@@ -445,8 +438,13 @@ def test_probe_log_messages_reach_the_fmi_logger(probe_run):
     assert warnings == [f"python {sys.version.split()[0]} prefix {sys.prefix}"] * 6
 
 
-def test_probe_fmu_state_restores_and_deserialises(probe_run):
-    assert probe_run["state"] == [0, 0]  # saved before any step, two steps undone both ways
+def test_probe_without_declared_state_refuses_to_save_one(probe_run):
+    """A pythonfmu model that is no ServoSlave declares no internal state: the layer cannot save
+    what a restore would need, and says so instead of saving a part of it."""
+    status, errors = probe_run["state"]
+    assert status == 3
+    assert any("model LifecycleProbe declares no saved state (it is not a servo-fmu ServoSlave)" in m
+               for m in errors), errors
 
 
 def test_probe_python_exceptions_become_fmi2_error_with_the_traceback(probe_run):

@@ -17,6 +17,7 @@ from fmpy.validation import validate_fmu
 from scipy.signal import lfilter
 
 import cross_coupled_controller as ccc
+import fmu_glue
 import pid_law
 from contour_reference import (CIRCLE, CIRCLE_PATH, CORNER_PATH, LINE, LINE_PATH, POLYGON_PATH,
                                contour_path, feed_speed, polygon_vertices)
@@ -123,9 +124,9 @@ def test_pid_output_leaves_the_state_alone(law_class):
 
 
 def test_step_size_other_than_the_sample_time_is_refused():
-    pid_law.check_step(1e-3, 1e-3)
+    fmu_glue.check_step(1e-3, 1e-3)
     with pytest.raises(ValueError, match=r"communication step 0.002 s differs from sample_time = 0.001 s"):
-        pid_law.check_step(2e-3, 1e-3)
+        fmu_glue.check_step(2e-3, 1e-3)
 
 
 # --- contour error and the cross-coupled law -------------------------------------------------

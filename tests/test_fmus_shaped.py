@@ -21,11 +21,14 @@ def profile():
 
 
 def test_lookahead_gives_the_profile_for_any_sequence_of_steps(profile):
-    lookahead = ProfileLookahead(profile)
+    lookahead = ProfileLookahead(profile, 0.0, 1e-3)
     # a long run of 1 ms steps crossing block boundaries, a step-size change, a jump back in time
     times = np.concatenate([1e-3 * np.arange(2500), 2.5 + 0.01 * np.arange(300), [1.2345, 60.0]])
     steps = np.concatenate([np.full(2500, 1e-3), np.full(300, 0.01), [1e-3, 1e-3]])
-    values = np.array([lookahead.at(t, h) for t, h in zip(times, steps)])
+    values = []
+    for t, h in zip(times, steps):
+        lookahead.follow(t, h)
+        values.append(lookahead.at(t))
     expected = np.column_stack([profile.force(times), profile.velocity(times), profile.position(times)])
     np.testing.assert_allclose(values, expected, rtol=0, atol=1e-12)
 
@@ -89,8 +92,8 @@ def test_parameters_change_the_design(fmu):
     ("gamma", 0.0, r"gamma = 0 % is out of range; allowed: \(0, 100\) %"),
     ("gamma", 100.0, r"gamma = 100 % is out of range; allowed: \(0, 100\) %"),
     ("gamma", 150.0, r"gamma = 150 % is out of range; allowed: \(0, 100\) %"),
-    ("n", 0, r"n = 0 is out of range; allowed: \[1, 1000\]"),
-    ("n_terms", 201, r"n_terms = 201 is out of range; allowed: \[1, 200\]"),
+    ("n", 0, r"n = 0 is out of range; allowed: \[1, 100\]"),
+    ("n_terms", 21, r"n_terms = 21 is out of range; allowed: \[1, 20\]"),
     ("F_peak", 0.0, r"F_peak = 0 N is out of range; allowed: \(0, inf\] N"),
     ("F_peak", -0.05, r"F_peak = -0.05 N is out of range"),
     ("x_f", 0.0, r"x_f = 0 m is out of range; allowed: \(0, inf\] m"),

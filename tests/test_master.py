@@ -242,7 +242,9 @@ def test_a_bad_argument_is_refused_before_any_work(fmu_dir, monkeypatch, step, a
 
 
 def test_a_stop_time_of_whole_steps_ends_exactly_there(fmu_dir):
-    result = simulate(replace(rc_loop(fmu_dir), step=3e-3), 0.051)
+    system = replace(rc_loop(fmu_dir), step=3e-3)
+    ctrl = system.components["ctrl"]  # discretised at the step it is run at
+    result = simulate(system.replace("ctrl", Component(ctrl.fmu, {**ctrl.parameters, "sample_time": 3e-3})), 0.051)
     assert len(result.time) == 18 and result.time[-1] == pytest.approx(0.051, abs=1e-15)
 
 

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import saved_state
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -207,44 +209,35 @@ def test_parameters_set_in_initialisation_mode_reach_the_components(native_dir, 
     assert float(np.max(np.abs(rows[:, names.index("x1")] - default["plant.x1"][10::10]))) > 1e-3
 
 
-def _payload_start(state: bytes) -> int:
-    """Where the loop's payload begins in a serialised state (the layer's header: format mark,
-    version, model identifier and GUID with their lengths, machine state, time, payload size)."""
-    at = 16
-    for _ in range(2):
-        at += 8 + int.from_bytes(state[at:at + 8], "little")
-    return at + 24
-
-
 def test_a_state_whose_sizes_do_not_match_is_refused_and_the_loop_is_left_as_it_was(native_dir, tmp_path):
-    """The controller's payload one sample short (its size field and the layer's header agreeing):
-    the RepetitiveController refuses it, the reference loaded before it is rolled back."""
+    """The controller's payload one value short, its size field, the layer's header and checksum
+    agreeing (a crafted state): the RepetitiveController refuses it and the loop is as it was."""
     loop = _Logged(Path(extract(str(native_dir / "RepetitiveLoop.fmu"), str(tmp_path))), "RepetitiveLoop")
     try:
         loop.run(0, 30)
         state = bytes(loop.fmu.serializeFMUstate(loop.fmu.getFMUstate()))
         loop.run(30, 40)
         before = bytes(loop.fmu.serializeFMUstate(loop.fmu.getFMUstate()))
-        payload = _payload_start(state)
-        reference_size = int.from_bytes(state[payload + 8:payload + 16], "little")
-        controller = payload + 16 + reference_size  # the controller's size field
-        controller_size = int.from_bytes(state[controller:controller + 8], "little")
+        data = saved_state.payload(state)
+        parameters = sum(v.causality == "parameter" for v in loop.description.modelVariables)
+        reference = 16 + 8 * parameters  # after the loop's flags, start time and parameters
+        reference_size = int.from_bytes(data[reference:reference + 8], "little")
+        controller = reference + 8 + reference_size  # the controller's size field
+        controller_size = int.from_bytes(data[controller:controller + 8], "little")
         end = controller + 8 + controller_size
-        short = bytearray(state[:controller] + (controller_size - 8).to_bytes(8, "little")
-                          + state[controller + 8:end - 8] + state[end:])
-        short[payload - 8:payload] = (len(short) - payload).to_bytes(8, "little")
+        short = (data[:controller] + (controller_size - 8).to_bytes(8, "little") + data[controller + 8:end - 8]
+                 + data[end:])
         with pytest.raises(FMICallException):
-            loop.fmu.setFMUstate(loop.fmu.deSerializeFMUstate(bytes(short)))
-        assert any("RepetitiveController state: expected" in m for m in loop.messages), loop.messages
+            loop.fmu.setFMUstate(loop.fmu.deSerializeFMUstate(saved_state.sealed(state, short)))
+        assert any("RepetitiveController state: its" in m and "end before its last value" in m
+                   for m in loop.messages), loop.messages
         assert any("component ctrl (RepetitiveController) refused its saved state" in m for m in loop.messages)
         after = bytes(loop.fmu.serializeFMUstate(loop.fmu.getFMUstate()))
-        assert after[_payload_start(after):] == before[_payload_start(before):]
+        assert saved_state.payload(after) == saved_state.payload(before)
         del loop.messages[:]
-        trailing = bytearray(state + b"\0" * 8)
-        trailing[payload - 8:payload] = (len(trailing) - payload).to_bytes(8, "little")
         with pytest.raises(FMICallException):
-            loop.fmu.setFMUstate(loop.fmu.deSerializeFMUstate(bytes(trailing)))
-        assert any("RepetitiveLoop state: 8 bytes follow the last component's state" in m for m in loop.messages)
+            loop.fmu.setFMUstate(loop.fmu.deSerializeFMUstate(saved_state.sealed(state, data + b"\0" * 8)))
+        assert any("RepetitiveLoop state: 8 bytes follow its last value" in m for m in loop.messages), loop.messages
     finally:
         loop.fmu.freeInstance()
 

@@ -1,7 +1,8 @@
 """The native (C) twins of the models in models/ against their Python models.
 
-Each models/<model>.c is built with tests/native/stub_layer.c (layer_log and state_append only)
-and the model_info.h generated from the built FMU's modelDescription into a shared library,
+Each models/<model>.c is built with the layer's back end of native models (fmi_export/
+table_model.c, with layer_services.c) and tests/native/stub_layer.c (layer_log only) and the
+model_info.h generated from the built FMU's modelDescription into a shared library,
 driven through ctypes exactly as the Python model class is driven (parameters set in
 initialisation mode, inputs set and outputs read at each communication point, then a step), and
 compared output for output at every point over each paper's run:
@@ -52,7 +53,9 @@ MODELS_C = {
 
 
 def sources(name: str) -> list[Path]:
-    return [MODELS / source for source in MODELS_C[name][0]] + [MODELS / "native_math.c"]
+    layer = ROOT / "fmi_export"
+    return ([MODELS / source for source in MODELS_C[name][0]]
+            + [MODELS / "native_math.c", layer / "table_model.c", layer / "layer_services.c"])
 
 
 class StateBuffer(ctypes.Structure):
@@ -118,8 +121,8 @@ class Native:
         self.lib.stub_free_state(ctypes.byref(buffer))
         return data
 
-    def load(self, data: bytes) -> int:
-        return self.lib.model_load_state(self.handle, data, ctypes.c_size_t(len(data)))
+    def load(self, data: bytes, time: float = 0.0) -> int:
+        return self.lib.model_load_state(self.handle, data, ctypes.c_size_t(len(data)), ctypes.c_double(time))
 
 
 @pytest.fixture(scope="session")
@@ -134,7 +137,7 @@ def native(fmu_dir, tmp_path_factory):
             folder = build / name
             folder.mkdir()
             with zipfile.ZipFile(fmu) as archive:
-                header = fmi_export.variable_table_header(archive.read("modelDescription.xml"))
+                header = fmi_export.variable_table_header(archive.read("modelDescription.xml"), native=True)
             (folder / "model_info.h").write_text(header)
             library = folder / f"lib{name}.so"
             command = [shutil.which("gcc") or "cc", *CFLAGS, "-shared", "-fPIC", "-I", str(folder),
@@ -344,7 +347,7 @@ def test_cross_coupled_controller_refuses_what_python_refuses(native):
         c.set(**inputs)
         for key, value in inputs.items():
             setattr(py, key, value)
-        for name in ("ux", "uy", "eps"):
+        for name in ("ux", "uy", "eps", "eps_exact", "ex", "ey"):   # no output of a law it cannot apply
             status, _ = c.try_get(name)
             assert status == 0 and message in c.log()
             with pytest.raises(ValueError, match=re.escape(message)):
@@ -352,8 +355,6 @@ def test_cross_coupled_controller_refuses_what_python_refuses(native):
         assert c.step(0.0, H) == 0 and message in c.log()
         with pytest.raises(ValueError, match=re.escape(message)):
             py.do_step(0.0, H)
-    # eps_exact on a circle needs no positive R, in both
-    assert c.get("eps_exact") == py._get_eps_exact()
 
 
 @pytest.mark.parametrize("name", ["PIDController", "CrossCoupledController"])
@@ -507,10 +508,15 @@ def synthetic_inputs(k: int) -> dict:
             "xc0": 0.0, "yc0": 50.0}
 
 
-# payload sizes in bytes, as each model's header comment documents them
-PAYLOAD = {"TwoMassPlant": 40, "ServoAxis": 24, "LQController": 80, "RepetitiveController": 36 + 8 * 2000,
-           "PIDController": 48, "CrossCoupledController": 144, "PeriodicReference": 8,
-           "ContourReference": 8, "ShapedReference": 24}
+def payload_size(name: str, parameters: dict) -> int:
+    """The payload fmu_glue.py and table_model.c describe, from the Python model's declarations:
+    flags and start time, each input and parameter, each State's count and values."""
+    model = getattr(importlib.import_module(MODELS_C[name][1]), name)
+    values = {var.name: parameters.get(var.name, var.start) for var in model.variables}
+    saved = sum(not var.is_output for var in model.variables)
+    state = sum(8 + 8 * (1 if item.size is None else item.size if isinstance(item.size, int) else values[item.size])
+                for item in model.state)
+    return 16 + 8 * saved + state
 
 
 class Driven:
@@ -541,9 +547,9 @@ def test_saved_state_continues_exactly(native, name):
     start = 2300 if name == "RepetitiveController" else 100   # past the delay line's first period
     driven.run(0, start)
     state = driven.model.save()
-    assert len(state) == PAYLOAD[name]
+    assert len(state) == payload_size(name, {})
     first = driven.run(start, 300)
-    assert driven.model.load(state) == 1, driven.model.log()
+    assert driven.model.load(state, start * H) == 1, driven.model.log()
     assert driven.run(start, 300) == first    # bit for bit
 
 
@@ -553,9 +559,10 @@ def test_load_refuses_a_payload_of_the_wrong_size_and_keeps_the_model(native, na
     driven.run(0, 50)
     state, before = driven.model.save(), driven.now()
     driven.model.log()
-    for wrong in (state[:-1], state + b"\0", b""):
-        assert driven.model.load(wrong) == 0
-        assert f"{name} state: expected {len(state)} bytes, got {len(wrong)}" in driven.model.log()
+    for wrong, message in ((state[:-1], f"its {len(state) - 1} bytes end before its last value"),
+                           (state + b"\0", "1 bytes follow its last value"), (b"", "its 0 bytes end before")):
+        assert driven.model.load(wrong, 50 * H) == 0
+        assert f"{name} state: {message}" in driven.model.log()
     assert driven.now() == before
 
 
@@ -566,8 +573,12 @@ def test_load_refuses_a_value_no_model_has(native, name):
     state, before = driven.model.save(), driven.now()
     driven.model.log()
     corrupt = bytearray(state)
-    corrupt[0:8] = struct.pack("<d", math.nan)    # every payload starts with a double
-    assert driven.model.load(bytes(corrupt)) == 0 and "is not finite" in driven.model.log()
+    corrupt[8:16] = struct.pack("<d", math.nan)    # the start time, after the flags
+    assert driven.model.load(bytes(corrupt), 50 * H) == 0 and "its start time is not finite" in driven.model.log()
+    first = next(v for v in driven.model.variables.values() if v.causality in ("input", "parameter"))
+    corrupt = bytearray(state)
+    corrupt[16:24] = struct.pack("<d", math.inf) if first.type == "Real" else struct.pack("<q", 1 << 40)
+    assert driven.model.load(bytes(corrupt), 50 * H) == 0 and f"state: {first.name} = " in driven.model.log()
     assert driven.now() == before
 
 
@@ -575,23 +586,28 @@ def test_repetitive_state_refuses_a_head_outside_the_delay_line(native):
     driven = Driven(native, "RepetitiveController")
     driven.run(0, 2300)
     state, before = driven.model.save(), driven.now()
-    head = struct.unpack_from("<i", state, 32)[0]
+    at = payload_size("RepetitiveController", {}) - 8 * 5    # head's value: before filter_output and last_error, each counted
+    head = struct.unpack_from("<q", state, at)[0]
     assert head == 2300 % 2000
     for wrong in (2000, -1):
         corrupt = bytearray(state)
-        struct.pack_into("<i", corrupt, 32, wrong)
-        assert driven.model.load(bytes(corrupt)) == 0
-        assert f"delay line head {wrong} is outside [0, N) = [0, 2000)" in driven.model.log()
+        struct.pack_into("<q", corrupt, at, wrong)
+        assert driven.model.load(bytes(corrupt), 2.3) == 0
+        assert f"head = {wrong} is outside [0, 2000), the indices of delay_line" in driven.model.log()
     assert driven.now() == before
 
 
-def test_saved_state_is_little_endian_doubles_in_the_documented_order(native):
+def test_saved_state_is_little_endian_numbers_in_the_documented_order(native):
     driven = Driven(native, "PIDController")
     driven.run(0, 10)
     state = driven.model.save()
-    r, y, uff = struct.unpack_from("<3d", state)
+    flags, start_time, r, y, uff = struct.unpack_from("<Qd3d", state)
+    assert (flags, start_time) == (1 | 4, 0.0)   # derived, initialised
     assert (r, y, uff) == (driven.model.get("r"), driven.model.get("y"), driven.model.get("uff"))
-    assert struct.unpack_from("<d", state, 40)[0] == driven.model.get("e")   # e(k-1) = r - y
+    assert struct.unpack_from("<5d", state, 40) == tuple(driven.model.get(name)
+                                                         for name in ("Kp", "Ki", "Kd", "tau", "sample_time"))
+    count, integral, derivative, last_error = struct.unpack_from("<Q3d", state, 80)
+    assert count == 3 and last_error == driven.model.get("e")   # e(k-1) = r - y, the inputs unchanged since
 
 
 # --- portability --------------------------------------------------------------------------------
@@ -600,12 +616,13 @@ def test_saved_state_is_little_endian_doubles_in_the_documented_order(native):
 def test_native_sources_compile_for_win64(fmu_dir, tmp_path):
     """Every native source, each model with its own model_info.h, by Debian's mingw-w64 cross
     compiler with the same warnings-as-errors C99 flags."""
-    shared = {str(MODELS / "native_math.c"), str(MODELS / "pid_law.c")}
+    shared = {str(MODELS / "native_math.c"), str(MODELS / "pid_law.c"), str(ROOT / "fmi_export" / "layer_services.c")}
     for name in sorted(MODELS_C):
         folder = tmp_path / name
         folder.mkdir()
         with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
-            (folder / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml")))
+            (folder / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml"),
+                                                                                  native=True))
         own = [source for source in map(str, sources(name)) if source not in shared]
         if name == "CrossCoupledController":
             own += sorted(shared)       # the shared files once, with one model's headers
@@ -621,7 +638,8 @@ def test_native_sources_compile_for_win64(fmu_dir, tmp_path):
 def test_native_model_is_clean_under_valgrind(fmu_dir, tmp_path, name):
     """A C host of the model alone (tests/native/drive_model.c): no invalid access, no leak."""
     with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as archive:
-        (tmp_path / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml")))
+        (tmp_path / "model_info.h").write_text(fmi_export.variable_table_header(archive.read("modelDescription.xml"),
+                                                                                native=True))
     program = tmp_path / "drive"
     result = subprocess.run([shutil.which("gcc") or "cc", *CFLAGS, "-g", "-I", str(tmp_path),
                              "-I", str(ROOT / "fmi_export"), "-I", str(MODELS), *map(str, sources(name)),

@@ -75,8 +75,8 @@ int main(void)
         check(model_do_step(model, k * 1e-3, 1e-3), "step");
     }
     check(model_save_state(model, &state), "save state");
-    check(!model_load_state(model, state.data, state.size - 1), "refuse a truncated state");
-    check(model_load_state(model, state.data, state.size), "load state");
+    check(!model_load_state(model, state.data, state.size - 1, 2.1), "refuse a truncated state");
+    check(model_load_state(model, state.data, state.size, 2.1), "load state");
     set_and_get_all(model, 0);
     free(state.data);
     model_free(model);

@@ -1,6 +1,7 @@
 /*
- * Test-only stand-in for the FMI layer's services to a native model (fmu_layer.h): layer_log
- * collects the messages for the test to read, state_append grows a buffer. No FMI functions.
+ * Test-only stand-in for the FMI layer's logging to a native model (fmu_layer.h): layer_log
+ * collects the messages for the test to read. The rest of what the layer lends a back end is
+ * fmi_export/layer_services.c; no FMI functions.
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -38,21 +39,6 @@ const char *stub_take_log(void)
     length = 0;
     messages[0] = '\0';
     return taken;
-}
-
-int state_append(StateBuffer *buffer, const void *bytes, size_t size)
-{
-    if (buffer->size + size > buffer->capacity) {
-        size_t capacity = 2 * (buffer->size + size);
-        unsigned char *data = realloc(buffer->data, capacity);
-        if (!data)
-            return 0;
-        buffer->data = data;
-        buffer->capacity = capacity;
-    }
-    memcpy(buffer->data + buffer->size, bytes, size);
-    buffer->size += size;
-    return 1;
 }
 
 void stub_free_state(StateBuffer *buffer)
