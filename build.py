@@ -32,6 +32,7 @@ NATIVE_FMUS = FMUS / "native"
 NATIVE_HASHES = NATIVE_FMUS / ".build-hashes.json"
 FMI3_FMUS = NATIVE_FMUS / "fmi3"
 FMI3_HASHES = FMI3_FMUS / ".build-hashes.json"
+TWIN_RUN_S = 2.5  # s each native FMU runs beside its Python FMU at every build (past paper 000's 2 s period)
 
 
 def _model_class(tree: ast.Module) -> str | None:
@@ -135,9 +136,11 @@ def build(force: bool = False) -> list[Path]:
 
 
 def _rebuilt(record: Path, key: str, target: Path, inputs: list[Path], platforms: tuple[str, ...], make,
-             force: bool) -> Path:
+             force: bool, twin: tuple[Path, float] | None = None) -> Path:
     """target, made again by ``make()`` and validated with fmpy when the hash of build.py, the
-    platforms and ``inputs`` differs from the one ``record`` holds for ``key``."""
+    platforms and ``inputs`` differs from the one ``record`` holds for ``key``; with ``twin`` (its
+    Python FMU and a duration in s), also run against that FMU on the same inputs. A target that
+    fails is removed, so the next build makes it again."""
     hashes = json.loads(record.read_text()) if record.exists() else {}
     digest = hashlib.sha256(" ".join(platforms).encode())
     for path in [Path(__file__), *inputs]:
@@ -151,6 +154,13 @@ def _rebuilt(record: Path, key: str, target: Path, inputs: list[Path], platforms
         if problems:
             target.unlink()
             raise SystemExit(f"build.py: {target} is not valid:\n  " + "\n  ".join(problems))
+        if twin is not None:
+            from fmi_export import twins
+
+            problem = twins.compare(key, twin[0], target, twin[1])
+            if problem:
+                target.unlink()
+                raise SystemExit(f"build.py: {problem}")
         hashes[key] = digest.hexdigest()
         record.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
     return target
@@ -181,7 +191,7 @@ def build_native(force: bool = False) -> list[Path]:
             python_fmu, target = FMUS / f"{name}.fmu", NATIVE_FMUS / f"{name}.fmu"
             fmus.append(_rebuilt(NATIVE_HASHES, name, target, [python_fmu, *native.model_sources(twin), *layer],
                                  platforms, lambda: native.build_native_fmu(python_fmu, twin, target, platforms),
-                                 force))
+                                 force, twin=(python_fmu, TWIN_RUN_S)))
     return fmus
 
 
@@ -199,7 +209,7 @@ def build_native_loops(force: bool = False) -> list[Path]:
     twins = {model_class_name(s): s.with_suffix(".c") for s in model_scripts() if s.with_suffix(".c").exists()}
     return [_rebuilt(NATIVE_HASHES, loop.stem, NATIVE_FMUS / loop.name, native.loop_inputs(loop, FMUS, twins),
                      platforms, lambda: native.build_native_loop_fmu(loop, FMUS, twins, NATIVE_FMUS / loop.name,
-                                                                     platforms), force)
+                                                                     platforms), force, twin=(loop, TWIN_RUN_S))
             for loop in (FMUS / name for name in LOOP_FMU_FILES)]
 
 
