@@ -107,6 +107,18 @@ def test_expm_agrees_with_scipy():
                            atol=1e-13)
 
 
+def test_a_stack_of_exponentials_is_each_matrix_exponentiated_alone():
+    from cosim.design import contour_paths
+    rng = np.random.default_rng(3)
+    # norms from 1e-4 to 1e3: from no squaring to a dozen, in one stack
+    stack = np.array([rng.normal(size=(14, 14)) * scale for scale in (1e-4, 0.3, 2.0, 70.0)]
+                     + [contour_paths.loop_matrix(GAIN_SETS["trial"], 0.7) * 1e-4])
+    together = ccc.expm_stack(stack)
+    for matrix, result in zip(stack, together):
+        assert np.array_equal(result, ccc._expm(matrix))
+        assert np.allclose(result, expm(matrix), rtol=1e-10, atol=1e-12 * np.abs(result).max())
+
+
 def test_settling_and_overshoot_definitions_on_known_responses():
     t = np.linspace(0, 0.2, 2001)
     tau = 0.01

@@ -332,16 +332,26 @@ def _expm(matrix: np.ndarray) -> np.ndarray:
     needs three exponentials per evaluation. After scaling the 1-norm is <= 0.5, where the
     truncation error 0.5^19/19! is below double precision.
     """
-    norm = np.linalg.norm(matrix, 1)
-    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0 else 0
-    scaled = matrix / 2.0 ** squarings
-    term = np.eye(matrix.shape[0])
+    return expm_stack(matrix[None])[0]
+
+
+def expm_stack(matrices: np.ndarray) -> np.ndarray:
+    """``_expm`` of every matrix of a stack, shape (k, n, n), in one pass of stacked products
+    (the continuous path runs need thousands of 14 x 14 exponentials: one at a time, the
+    interpreter's overhead per product is most of their cost). Each matrix is scaled and
+    squared by its own 1-norm, so every result is the one ``_expm`` gives it alone."""
+    norms = np.abs(matrices).sum(axis=-2).max(axis=-1)
+    squarings = np.array([max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0 else 0
+                          for norm in norms], dtype=int)
+    scaled = matrices / (2.0 ** squarings)[:, None, None]
+    term = np.broadcast_to(np.eye(matrices.shape[-1]), matrices.shape).copy()
     result = term.copy()
     for k in range(1, 19):
         term = term @ scaled / k
         result += term
-    for _ in range(squarings):
-        result = result @ result
+    for done in range(int(squarings.max(initial=0))):
+        more = squarings > done
+        result[more] = result[more] @ result[more]
     return result
 
 

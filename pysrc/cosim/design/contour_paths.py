@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ccc import PLANT, CCCGains, XYPlant, _expm
+from .ccc import PLANT, CCCGains, XYPlant, expm_stack
 
 #: output grid of the continuous runs (s): 10x finer than the co-simulation's step
 SAMPLE_S = 1e-4
@@ -118,32 +118,43 @@ def run_path(gains: CCCGains, segments: list[Segment], plant: XYPlant = PLANT) -
 
     An unstable gain set gives growing, possibly non-finite numbers (the caller judges them).
     """
+    # Where each segment's samples fall depends on the durations alone: plan them first, so
+    # that every matrix exponential of the path is computed in one stacked pass
+    plans, exponents = [], []
+    t, next_sample = 0.0, 0
+    for segment in segments:
+        A = loop_matrix(gains, segment.theta, plant)
+        end = t + segment.duration
+        first, count = next_sample, 0
+        while (first + count) * SAMPLE_S <= end + 1e-12:
+            count += 1
+        last = (first + count - 1) * SAMPLE_S if count else t
+        # to the first sample instant, whole sample steps, then from the last sample to the end
+        exponents += [A * ((first * SAMPLE_S - t) if count else 0.0), A * SAMPLE_S, A * (end - last)]
+        plans.append((segment, first, count))
+        t, next_sample = end, first + count
+    exponentials = expm_stack(np.array(exponents)).reshape(len(segments), 3, _N, _N)
+
     state = np.zeros(_N)
     state[_XC], state[_YC] = segments[0].start
     state[_XP], state[_YP] = segments[0].start
-    t, next_sample = 0.0, 0
-    samples, times = [], []
+    samples = []
     with np.errstate(over="ignore", invalid="ignore"):
-        for segment in segments:
+        for (segment, first, count), (to_first, step, to_end) in zip(plans, exponentials):
             # the command restarts exactly at the segment's start with its velocity
             state[_XC], state[_YC] = segment.start
             state[_VXC] = segment.speed * math.cos(segment.theta)
             state[_VYC] = segment.speed * math.sin(segment.theta)
-            A = loop_matrix(gains, segment.theta, plant)
-            step = _expm(A * SAMPLE_S)
-            end = t + segment.duration
-            if next_sample * SAMPLE_S <= end + 1e-12:
-                # to the segment's first sample instant, then whole sample steps
-                state = _expm(A * (next_sample * SAMPLE_S - t)) @ state
-                while True:
-                    t = next_sample * SAMPLE_S
-                    samples.append(state.copy())
-                    times.append(t)
-                    next_sample += 1
-                    if next_sample * SAMPLE_S > end + 1e-12:
-                        break
-                    state = step @ state
-            state = _expm(A * (end - t)) @ state
-            t = end
-    data = np.array(samples)
-    return PathRun(np.array(times), data[:, _XC], data[:, _YC], data[:, _XP], data[:, _YP])
+            if count:
+                trajectory = (to_first @ state)[None]
+                # doubling: step^L applied to the first L samples gives the next L
+                while len(trajectory) < count:
+                    missing = count - len(trajectory)
+                    trajectory = np.concatenate([trajectory, trajectory[:missing] @ step.T])
+                    step = step @ step
+                samples.append(trajectory)
+                state = trajectory[-1]
+            state = to_end @ state
+    data = np.concatenate(samples)
+    return PathRun(np.arange(len(data)) * SAMPLE_S, data[:, _XC], data[:, _YC], data[:, _XP],
+                   data[:, _YP])
