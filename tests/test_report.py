@@ -3,7 +3,8 @@ import json
 
 import pytest
 
-from cosim.report import STATUSES, Row, printed_digits_verdict, summary, verdict, write_report
+from cosim.report import (STATUSES, TERMINAL_WIDTH, Row, print_table, printed_digits_verdict,
+                          summary, verdict, write_report)
 
 
 def test_status_follows_the_verdict_or_is_given():
@@ -55,3 +56,35 @@ def test_report_files_carry_summary_status_and_run_information(tmp_path):
     assert "run.x.wall_time" not in table and "run.x.wall_time" in run_section
     assert text.index("**Summary:** 3 rows: 1 reproduced, 1 differs") < text.index("| metric |")
     assert summary(rows)["new"] == 1
+
+
+def test_a_heading_in_the_text_titles_the_report(tmp_path):
+    rows = [Row("x.a", "m", 1.0, 1.01, verdict(1.0, 1.01))]
+    write_report(tmp_path, "rc", rows, "# rc with the lq controller\n\nWhat was run.")
+    lines = (tmp_path / "report.md").read_text().splitlines()
+    assert lines[0] == "# rc with the lq controller"
+    assert "# rc" not in lines[1:] and "What was run." in lines
+    write_report(tmp_path, "rc", rows, "What was run.")
+    assert (tmp_path / "report.md").read_text().splitlines()[0] == "# rc"
+
+
+def test_the_terminal_table_is_at_most_120_wide_and_keeps_every_cell(capsys):
+    long_metric = "ccc.circle.max_contour_error.paper_optimal.case_B_as_text.model"
+    long_words = "an error appears, still below the uncoupled identified loop " * 2
+    rows = [Row(long_metric, "rad^2/s^2", long_words, -1.77134e-05, "as paper " + long_words,
+                status="reproduced"),
+            Row("rc.plant.eq21_B", "", "[0, M, M/m1, 0, 0]", "[0, M/m1, 0, 0]",
+                "paper inconsistent: eq. 21's B has five rows for four states"),
+            Row("x.b", "m", None, 2.0)]
+    print_table("x", rows)
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert max(len(line) for line in lines) <= TERMINAL_WIDTH
+    assert lines[1] == "1 reproduced, 0 differs, 1 paper inconsistent, 1 new, 0 not comparable"
+    assert "paper_inconsistent" not in out and "not_comparable" not in out
+    # nothing is cut: every word of every cell is there, the dotted id rejoins
+    words = " ".join(line.strip() for line in lines).split()
+    for text in (long_words, "as paper", "[0, M, M/m1, 0, 0]", "eq. 21's B has five rows"):
+        for word in text.split():
+            assert word in words
+    assert long_metric in "".join(line.split("  ")[0] for line in lines[3:6])

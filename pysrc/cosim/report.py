@@ -19,6 +19,7 @@ import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+import textwrap
 from typing import Iterable, Optional, Union
 
 Value = Union[float, int, str, None]
@@ -181,6 +182,9 @@ def write_report(out_dir: Path, experiment: str, rows: list[Row], text: str = ""
     """Write ``metrics.json`` and ``report.md`` for one experiment into ``out_dir``.
 
     text: Markdown placed between the summary and the table (what was run, choices made).
+        When it begins with a level-1 heading (``# ...``), that heading titles the report in
+        place of ``# experiment``: a run the name alone does not describe (paper 000's loop
+        with another controller) says what it is.
     figures: PNG file names inside ``out_dir`` to embed in the report.
     algorithm, step: the master algorithm and communication step (s) the co-simulations used.
     """
@@ -192,7 +196,8 @@ def write_report(out_dir: Path, experiment: str, rows: list[Row], text: str = ""
                "run": {"master": {"algorithm": algorithm, "step_s": step},
                        "rows": [_json_row(row) for row in run_rows]}}
     (out_dir / "metrics.json").write_text(json.dumps(payload, indent=2) + "\n")
-    parts = [f"# {experiment}", "", summary_text(rows), "", text.strip(), "",
+    title, body = _title_and_body(experiment, text)
+    parts = [title, "", summary_text(rows), "", body, "",
              *table_lines(paper_rows), ""]
     parts += [f"![{name}]({name})" for name in figures]
     master = f"Co-simulation master: {_ALGORITHM_TEXT[algorithm]}, step {step * 1e3:g} ms."
@@ -203,15 +208,68 @@ def write_report(out_dir: Path, experiment: str, rows: list[Row], text: str = ""
     (out_dir / "report.md").write_text("\n".join(parts) + "\n")
 
 
+def _title_and_body(experiment: str, text: str) -> tuple[str, str]:
+    """The report's title (the text's own level-1 heading, else ``# experiment``) and the rest."""
+    text = text.strip()
+    first, _, rest = text.partition("\n")
+    if first.startswith("# "):
+        return first, rest.strip()
+    return f"# {experiment}", text
+
+
+#: the terminal table's width: the Markdown report keeps every cell whole
+TERMINAL_WIDTH = 120
+#: the widest each column of the table's first line may be before its cells wrap
+_COLUMN_CAPS = {"metric": 43, "unit": 9, "paper": 14, "ours": 14, "ours - paper": 12,
+                "status": 18}
+
+
+def _wrap_metric(metric: str, width: int) -> list[str]:
+    """A dotted id in lines of at most ``width``, broken after its dots (a part longer than
+    the width alone on its line, cut)."""
+    lines, line = [], ""
+    for part in metric.replace(".", ".\0").split("\0"):
+        if line and len(line) + len(part) > width:
+            lines.append(line)
+            line = ""
+        line += part
+    lines.append(line)
+    return [piece for line in lines for piece in textwrap.wrap(line, width, break_on_hyphens=False)
+            or [""]]
+
+
+def _wrap_cell(column: str, cell: str, width: int) -> list[str]:
+    if column == "metric":
+        return _wrap_metric(cell, width)
+    return textwrap.wrap(cell, width, break_long_words=True) or [""]
+
+
+def terminal_table_lines(rows: list[Row], width: int = TERMINAL_WIDTH) -> list[str]:
+    """The rows as text lines of at most ``width`` characters: metric, unit, paper, ours,
+    ours - paper and status on the first line(s), cells wrapped within their column; the
+    verdict below, indented. Statuses in words, as the reports write them."""
+    columns = list(_COLUMN_CAPS)
+    cells = [[r.metric, r.unit, _fmt(r.paper), _fmt(r.ours), _fmt(r.difference),
+              r.status.replace("_", " ")] for r in rows]
+    widths = [min(_COLUMN_CAPS[name], max([len(name), *(len(c[i]) for c in cells)]))
+              for i, name in enumerate(columns)]
+    lines = ["  ".join(name.ljust(w) for name, w in zip(columns, widths)).rstrip()]
+    indent = " " * 4
+    for row, line_cells in zip(rows, cells):
+        wrapped = [_wrap_cell(name, cell, w) for name, cell, w in zip(columns, line_cells, widths)]
+        for k in range(max(len(w) for w in wrapped)):
+            lines.append("  ".join((w[k] if k < len(w) else "").ljust(width_)
+                                   for w, width_ in zip(wrapped, widths)).rstrip())
+        if row.verdict:
+            lines += textwrap.wrap(row.verdict, width, initial_indent=indent,
+                                   subsequent_indent=indent)
+    return lines
+
+
 def print_table(experiment: str, rows: list[Row]) -> None:
-    """Print the summary and the rows as an aligned terminal table."""
-    header = ["metric", "unit", "paper", "ours", "ours-paper", "verdict", "status"]
-    cells = [[r.metric, r.unit, _fmt(r.paper), _fmt(r.ours), _fmt(r.difference), r.verdict,
-              r.status] for r in rows]
-    widths = [max(len(h), *(len(c[i]) for c in cells)) if cells else len(h)
-              for i, h in enumerate(header)]
+    """Print the summary and the rows as a terminal table at most TERMINAL_WIDTH wide."""
     counts = summary(rows)
     print(f"== {experiment} ==")
-    print(", ".join(f"{counts[s]} {s}" for s in STATUSES))
-    for line in [header, *cells]:
-        print("  ".join(cell.ljust(w) for cell, w in zip(line, widths)))
+    print(", ".join(f"{counts[s]} {s.replace('_', ' ')}" for s in STATUSES))
+    for line in terminal_table_lines(rows):
+        print(line)
