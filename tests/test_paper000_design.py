@@ -7,7 +7,8 @@ import pytest
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from cosim.design import lq, repetitive
-from cosim.design.paper000 import design_rows
+from cosim.design import paper000
+from cosim.design.paper000 import design_rows, lowpass_rows
 from cosim.design.table1_readings import READINGS, score_reading, search_readings
 from cosim.design.two_mass import (PRINTED_CHARPOLY, TABLE1, characteristic_polynomial,
                                    continuous_plant, discrete_plant)
@@ -135,6 +136,24 @@ def test_lowpass_cutoff_is_not_the_stated_one():
     assert 15.5 < cutoff < 16.0  # not 3.14 rad/s
 
 
+def test_the_pole_a_stated_cutoff_needs():
+    # independent of the closed form: |q| at the cutoff is 1/sqrt(2) of q(1) on the unit circle
+    for cutoff in (3.14, 15.0, 2500.0):
+        p = repetitive.lowpass_pole_for_cutoff(cutoff, 1e-3)
+        z = np.exp(1j * cutoff * 1e-3)
+        assert abs((1 - p) / (z - p)) == pytest.approx(1 / math.sqrt(2), rel=1e-12)
+    # eq. 25's own pole belongs to its 15.7 rad/s cutoff, the stated 3.14 needs another
+    q_cutoff = repetitive.lowpass_cutoff(repetitive.Q_FILTER)
+    assert repetitive.lowpass_pole_for_cutoff(q_cutoff, 1e-3) == pytest.approx(0.9844, abs=1e-6)
+    rows = {r.metric: r for r in lowpass_rows()}
+    assert rows["rc.q.pole_for_printed_cutoff"].paper == 0.9844
+    assert rows["rc.q.pole_for_printed_cutoff"].ours == pytest.approx(0.99686, abs=1e-5)
+    assert rows["rc.q.pole_for_printed_cutoff"].status == "paper_inconsistent"
+    assert rows["rc.q.dc_gain"].ours == pytest.approx(0.01559 / (1 - 0.9844))
+    with pytest.raises(ValueError, match="cutoff"):
+        repetitive.lowpass_pole_for_cutoff(math.pi / 1e-3, 1e-3)
+
+
 @pytest.mark.parametrize("params", [TABLE1, MATCHING])
 def test_continuous_lq_gain_solves_the_riccati_equation(params):
     plant = continuous_plant(params)
@@ -195,7 +214,7 @@ def test_search_finds_the_one_reading_that_reproduces_both():
 def test_design_rows_ids_and_verdicts():
     rows = {r.metric: r for r in design_rows(TABLE1)}
     expected = ["rc.regeneration_spectrum.max", "rc.regeneration_spectrum.max_c2_0",
-                "rc.closed_loop.max_pole_magnitude", "rc.stability_theorem", "rc.q.cutoff",
+                "rc.closed_loop.max_pole_magnitude", "rc.stability_theorem",
                 "lq.nbar", "rc.plant.frequency_sum"] + [f"rc.plant.charpoly.a{i}" for i in range(1, 4)] \
         + [f"lq.K{i}" for i in range(1, 5)]
     assert set(expected) <= set(rows)
@@ -224,3 +243,38 @@ def test_prefilter_note_and_printed_design_dc_gain_on_table1():
     # the 2.236 of the Nbar note is the printed Nbar with OUR K, and the note says so
     with_our_k = dc(K_ours, 721.03)
     assert f"with this row's K it gives DC gain {with_our_k:.4g}" in rows["lq.nbar"].note
+
+
+def test_eqs_3_and_4_as_filters_are_the_block_diagram_of_fig_2():
+    """Independent of the polynomial algebra: Fig. 2 wired block by block by python-control,
+    with a short period (N = 25) so that the delay's states stay few."""
+    from scipy.signal import lfilter
+    G = discrete_plant(TABLE1)
+    N = 25
+    filters = repetitive.loop_filters(G, repetitive.C1, repetitive.Q_FILTER, repetitive.C2, N)
+    loop = repetitive.repetitive_loop(G, repetitive.C1, repetitive.Q_FILTER, repetitive.C2, N)
+    r = np.random.default_rng(0).normal(size=400)
+    simulated = ct.forced_response(loop, U=r)
+    e, y = np.asarray(simulated.outputs[0]), np.asarray(simulated.outputs[2])
+    # the polynomial form keeps about 9 digits of G: its numerator coefficients (1e-6) are
+    # differences of coefficients of order 1, and the loop's light damping amplifies the rest
+    assert lfilter(*filters["E/R"], r) == pytest.approx(e, abs=1e-7 * float(np.max(np.abs(e))))
+    assert lfilter(*filters["Y/R"], r) == pytest.approx(y, abs=1e-7 * float(np.max(np.abs(y))))
+    # a wrong sign of C2 in the loop would not pass
+    wrong = repetitive.repetitive_loop(G, repetitive.C1, repetitive.Q_FILTER, -repetitive.C2, N)
+    assert np.max(np.abs(ct.forced_response(wrong, U=r).outputs[0] - e)) > 1e-3 * np.max(np.abs(e))
+
+
+def test_the_printed_phi_p_bounds_the_frequency_sum_to_25():
+    # independent: the exact coefficients of an undamped two-mode plant at the bounds' ends
+    T = 1e-3
+    for S in paper000.PRINTED_FREQUENCY_SUM_BOUNDS:
+        for split in (0.2, 0.5):     # how S divides between the two squared frequencies
+            w1, w2 = np.sqrt(split * S), np.sqrt((1 - split) * S)
+            a1 = -2 * (np.cos(w1 * T) + np.cos(w2 * T))
+            a2 = 2 + 4 * np.cos(w1 * T) * np.cos(w2 * T)
+            # at an end, one of the printed coefficients is half a unit of its 4th decimal off
+            off = max(abs(a1 - PRINTED_CHARPOLY[1]) / 1e-4, abs(a2 - PRINTED_CHARPOLY[2]) / 1e-4)
+            assert off == pytest.approx(0.5, abs=0.01)
+    assert paper000.PRINTED_FREQUENCY_SUM_HALF_WIDTH == pytest.approx(25.0, rel=1e-9)
+    assert paper000.PRINTED_FREQUENCY_SUM == pytest.approx(800.0, rel=1e-9)

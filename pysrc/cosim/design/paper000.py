@@ -30,8 +30,9 @@ def _below_one(value: float) -> str:
 def _gain_verdict(paper: float, ours: float) -> str:
     relative = abs(ours / paper - 1.0)
     if relative <= K_MATCH_TOLERANCE:
-        return "matches"
-    return f"paper inconsistent with these parameters ({100 * relative:.3g} % off)"
+        return f"matches (within {K_MATCH_TOLERANCE:g} relative, the printed gains' digits)"
+    return (f"paper inconsistent with these parameters ({100 * relative:.3g} % off, beyond "
+            f"{K_MATCH_TOLERANCE:g} relative)")
 
 
 def _nbar_note(nbar: float, input_gain: float) -> str:
@@ -59,10 +60,23 @@ def _lq_rows(prefix: str, label: str, sys, input_gain: float) -> list[Row]:
     return rows
 
 
-#: The printed Phi_p's a1 = -3.9992 fixes w1^2 + w2^2 = (4 + a1) / T^2 to within half a unit of
-#: its 4th decimal: +/- 0.5e-4 / T^2 = +/- 50 rad^2/s^2.
-PRINTED_FREQUENCY_SUM = (4.0 + float(PRINTED_CHARPOLY[1])) / DT**2
-PRINTED_FREQUENCY_SUM_HALF_WIDTH = 0.5e-4 / DT**2
+#: What the printed Phi_p says about w1^2 + w2^2 = S. For an undamped two-mode plant
+#: det(zI - Phi_p) = z^4 + a1 z^3 + a2 z^2 + a1 z + 1 with a1 = -2 (cos w1T + cos w2T) and
+#: a2 = 2 + 4 cos w1T cos w2T, so to second order in T:  S = (4 + a1) / T^2  and
+#: S = (6 - a2) / (2 T^2) (the terms left out are below 0.1 rad^2/s^2 here). Each printed
+#: coefficient is rounded to 4 decimals, +/- 0.5e-4: a1 bounds S to +/- 0.5e-4 / T^2 = 50,
+#: a2 to +/- 0.5e-4 / (2 T^2) = 25. Both hold, so S lies where the two intervals meet.
+PRINTED_FREQUENCY_SUM_FROM_A1 = (4.0 + float(PRINTED_CHARPOLY[1])) / DT**2
+PRINTED_FREQUENCY_SUM_FROM_A2 = (6.0 - float(PRINTED_CHARPOLY[2])) / (2 * DT**2)
+PRINTED_COEFFICIENT_ROUNDING = 0.5e-4
+PRINTED_FREQUENCY_SUM_BOUNDS = (
+    max(PRINTED_FREQUENCY_SUM_FROM_A1 - PRINTED_COEFFICIENT_ROUNDING / DT**2,
+        PRINTED_FREQUENCY_SUM_FROM_A2 - PRINTED_COEFFICIENT_ROUNDING / (2 * DT**2)),
+    min(PRINTED_FREQUENCY_SUM_FROM_A1 + PRINTED_COEFFICIENT_ROUNDING / DT**2,
+        PRINTED_FREQUENCY_SUM_FROM_A2 + PRINTED_COEFFICIENT_ROUNDING / (2 * DT**2)))
+PRINTED_FREQUENCY_SUM = 0.5 * sum(PRINTED_FREQUENCY_SUM_BOUNDS)
+PRINTED_FREQUENCY_SUM_HALF_WIDTH = 0.5 * (PRINTED_FREQUENCY_SUM_BOUNDS[1]
+                                          - PRINTED_FREQUENCY_SUM_BOUNDS[0])
 
 
 def frequency_sum(params: dict) -> float:
@@ -73,15 +87,16 @@ def frequency_sum(params: dict) -> float:
 
 def _frequency_sum_row(prefix: str, params: dict) -> Row:
     ours = frequency_sum(params)
-    low = PRINTED_FREQUENCY_SUM - PRINTED_FREQUENCY_SUM_HALF_WIDTH
-    high = PRINTED_FREQUENCY_SUM + PRINTED_FREQUENCY_SUM_HALF_WIDTH
+    low, high = PRINTED_FREQUENCY_SUM_BOUNDS
     inside = low <= ours <= high
     return Row(f"{prefix}plant.frequency_sum", "rad^2/s^2", round(PRINTED_FREQUENCY_SUM, 6), ours,
                f"matches (within {PRINTED_FREQUENCY_SUM_HALF_WIDTH:g}, the printed rounding)"
-               if inside else "paper inconsistent with these parameters",
-               f"w1^2 + w2^2 = (k1 + k2)/m1 + (k2 + k3)/m2; the paper's value is (4 + a1)/T^2 of "
-               f"its Phi_p (2 cos(wT) = 2 - (wT)^2 + ...), in [{low:g}, {high:g}] given a1's "
-               "4 decimals")
+               if inside else f"paper inconsistent with these parameters (beyond "
+                              f"{PRINTED_FREQUENCY_SUM_HALF_WIDTH:g}, the printed rounding)",
+               f"w1^2 + w2^2 = (k1 + k2)/m1 + (k2 + k3)/m2; the printed Phi_p gives "
+               f"(4 + a1)/T^2 = {PRINTED_FREQUENCY_SUM_FROM_A1:g} +/- 50 and (6 - a2)/(2 T^2) = "
+               f"{PRINTED_FREQUENCY_SUM_FROM_A2:g} +/- 25 from the 4-decimal rounding of a1 and "
+               f"a2: together [{low:g}, {high:g}]")
 
 
 def regeneration_grid_rows(prefix: str, G) -> list[Row]:
@@ -151,17 +166,6 @@ def design_rows(params: dict, set_name: str | None = None) -> list[Row]:
                         "(eq. 22 is a companion form; a4 = det Phi_p = exp(trace(A) T) = 1 for "
                         "any undamped plant, so it is not compared)"))
     rows.append(_frequency_sum_row(rc, params))
-    cutoff = repetitive.lowpass_cutoff(q)
-    pole_frequency = repetitive.lowpass_pole_frequency(q)
-    dt_for_printed = pole_frequency * DT / repetitive.PRINTED_Q_CUTOFF
-    rows += [
-        Row(f"{rc}q.cutoff", "rad/s", repetitive.PRINTED_Q_CUTOFF, cutoff,
-            "paper inconsistent with its q",
-            f"-3 dB frequency of eq. 25 at T = 1 ms; 3.14 rad/s needs "
-            f"T = {1e3 * dt_for_printed:.3g} ms"),
-        Row(f"{rc}q.pole_frequency", "rad/s", repetitive.PRINTED_Q_CUTOFF, pole_frequency,
-            "paper inconsistent with its q", "-ln(0.9844) / T at T = 1 ms"),
-    ]
 
     input_gain = params["M"] / params["m1"]
     rows += _lq_rows(lqp, "continuous lqr", continuous_plant(params), input_gain)
@@ -173,6 +177,36 @@ def design_rows(params: dict, set_name: str | None = None) -> list[Row]:
                     "DC gain r -> x1 of the printed K and Nbar on this plant"))
     return rows
 
+
+
+def lowpass_rows() -> list[Row]:
+    """Eq. 25's low-pass against the cutoff the text states for it (it does not depend on the
+    plant: one set of rows)."""
+    q = repetitive.Q_FILTER
+    cutoff = repetitive.lowpass_cutoff(q)
+    pole_frequency = repetitive.lowpass_pole_frequency(q)
+    dt_for_printed = pole_frequency * DT / repetitive.PRINTED_Q_CUTOFF
+    printed_pole = -float(np.real(q.den[0][0][1]))
+    needed_pole = repetitive.lowpass_pole_for_cutoff(repetitive.PRINTED_Q_CUTOFF, DT)
+    dc_gain = float(np.real(ct.dcgain(q)))
+    return [
+        Row("rc.q.cutoff", "rad/s", repetitive.PRINTED_Q_CUTOFF, cutoff,
+            f"paper inconsistent with its q ({cutoff / repetitive.PRINTED_Q_CUTOFF:.3g}x the "
+            "stated cutoff)",
+            f"-3 dB frequency of eq. 25 at T = 1 ms; 3.14 rad/s needs "
+            f"T = {1e3 * dt_for_printed:.3g} ms"),
+        Row("rc.q.pole_frequency", "rad/s", repetitive.PRINTED_Q_CUTOFF, pole_frequency,
+            f"paper inconsistent with its q ({pole_frequency / repetitive.PRINTED_Q_CUTOFF:.3g}x "
+            "the stated cutoff)", "-ln(0.9844) / T at T = 1 ms"),
+        Row("rc.q.pole_for_printed_cutoff", "", printed_pole, needed_pole,
+            "paper inconsistent: the stated 3.14 rad/s cutoff needs another pole",
+            f"the pole p of (1 - p) z^-1 / (1 - p z^-1) with its -3 dB point at 3.14 rad/s and "
+            f"T = 1 ms (numerator {1 - needed_pole:.4g}); eq. 25 prints the pole "
+            f"{printed_pole:g}, whose cutoff is {cutoff:.4g} rad/s (row rc.q.cutoff)"),
+        Row("rc.q.dc_gain", "", None, dc_gain, f"{100 * (dc_gain - 1):+.2g} % from 1",
+            "q(z = 1) = 0.01559 / (1 - 0.9844): section 3 asks q close to 1 at low frequency "
+            "(ideally 1); 1 - 0.9844 = 0.0156 would give exactly 1"),
+    ]
 
 
 # --- what the text says against itself ------------------------------------------------------
@@ -209,6 +243,7 @@ def paper_text_rows() -> list[Row]:
     torque_constant = torque_n_m / DRIVER_RANGE_V
     force_at_limit = TABLE1_M * DRIVER_RANGE_V
     radius_mm = 1e3 * torque_n_m / force_at_limit
+    c1_direct = float(ct.ss(repetitive.C1).D[0, 0])
     return [
         Row("rc.reference.fig6_caption", "m", "sin wk + 0.4{sin 2wk} + cos 2wk", caption_gap,
             "paper inconsistent: Fig. 6's caption is not eq. 27",
@@ -226,6 +261,13 @@ def paper_text_rows() -> list[Row]:
             "paper inconsistent: eq. 21's B has five rows for four states",
             "eq. 17 (m1 x1'' = ... + F) with F = M v fixes B = [0, M/m1, 0, 0]^T for the states "
             "of eq. 20; every model here uses that", status="paper_inconsistent"),
+        Row("rc.controller.c1_direct_term", "V/m", "0 (eq. 12: T(k) = C_1 x_1(k))",
+            c1_direct, "paper inconsistent: eq. 24's C1 has a direct term, eq. 12's has none",
+            f"the direct feedthrough D of eq. 24, C1 = 75637.5 - 75000 z^-1, as a state-space "
+            f"system; eq. 12 writes C1 strictly proper (its output T(k) is its state alone). "
+            f"The loop runs eq. 24, so its first sample is u(0) = {c1_direct:g} V/m x r(0) = "
+            f"{c1_direct * float(eq27(0.0)):.5g} V (row rc.peak_voltage); a strictly proper C1 "
+            "would answer e(0) one sample later", status="paper_inconsistent"),
         Row("rc.motor.torque_constant", "N m/V", 5.59, torque_constant,
             "paper inconsistent: 5.59 is not the torque per volt",
             f"the text calls 5.59 the constant between driver voltage and torque, whose maximum "

@@ -87,6 +87,54 @@ def error_response(G, C1, q, C2, N: int, omegas) -> np.ndarray:
     return ((1 - delay * qz) / (1 + c1 * g - delay * d1)).reshape(np.shape(omegas))
 
 
+def _backward_polynomials(sys, dt: float, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A SISO discrete system as (numerator, denominator) in ascending powers of z^-1, the
+    denominator's leading coefficient 1 (the form of eqs. 3 and 4)."""
+    tf = ct.tf(_as_discrete(sys, dt, name))
+    numerator, denominator = (np.atleast_1d(np.ravel(p)).astype(float)
+                              for p in (tf.num[0][0], tf.den[0][0]))
+    numerator = np.concatenate([np.zeros(len(denominator) - len(numerator)), numerator])
+    return numerator / denominator[0], denominator / denominator[0]
+
+
+def _sum(*polynomials: np.ndarray) -> np.ndarray:
+    total = np.zeros(max(len(p) for p in polynomials))
+    for p in polynomials:
+        total[:len(p)] += p
+    return total
+
+
+def _delayed(polynomial: np.ndarray, N: int) -> np.ndarray:
+    """z^-N times a polynomial in z^-1."""
+    return np.concatenate([np.zeros(N), polynomial])
+
+
+def loop_filters(G, C1, q, C2, N: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Eqs. 3 and 4 as printed, as difference equations on r: {"E/R": (b, a), "Y/R": (b, a)},
+    coefficients in ascending powers of z^-1 for ``scipy.signal.lfilter``.
+
+    Each equation is multiplied through by the product of the denominators of G, C1, q and C2,
+    with D1 and N1 exactly as printed; z^-N is N samples of delay. Filtering the reference with
+    them is what eqs. 3 and 4 say the loop of Fig. 2 does, from rest.
+    """
+    N = _check_period(N)
+    dt = _common_dt(G)
+    (gn, gd), (cn, cd), (qn, qd), (c2n, c2d) = (
+        _backward_polynomials(s, dt, n) for s, n in ((G, "G"), (C1, "C1"), (q, "q"), (C2, "C2")))
+    conv = np.convolve
+    one_plus_c1g = _sum(conv(gd, cd), conv(cn, gn))            # (1 + C1 G) gd cd
+    # D1 = q (1 + C1 G) - (C2 + q) G, times gd cd qd c2d
+    d1 = _sum(conv(conv(qn, c2d), one_plus_c1g),
+              -conv(conv(_sum(conv(c2n, qd), conv(qn, c2d)), gn), cd))
+    denominator = _sum(conv(conv(qd, c2d), one_plus_c1g), -_delayed(d1, N))
+    error = conv(conv(_sum(qd, -_delayed(qn, N)), conv(gd, cd)), c2d)
+    # z^-N G q + G N1 with N1 = C1 - z^-N q C1 + z^-N C2, times gd cd qd c2d
+    output = _sum(conv(conv(gn, cn), conv(qd, c2d)),
+                  _delayed(conv(gn, _sum(conv(conv(c2n, cd), qd),
+                                         conv(conv(qn, c2d), _sum(cd, -cn)))), N))
+    return {"E/R": (error, denominator), "Y/R": (output, denominator)}
+
+
 def repetitive_loop(G, C1, q, C2, N: int) -> ct.StateSpace:
     """The closed loop of Fig. 2 wired block by block with ``control.interconnect``.
 
@@ -254,3 +302,22 @@ def lowpass_pole_frequency(q) -> float:
     if len(poles) != 1:
         raise ValueError(f"q: must be first order, has {len(poles)} poles")
     return -math.log(abs(poles[0])) / float(q.dt)
+
+
+def lowpass_pole_for_cutoff(cutoff: float, dt: float) -> float:
+    """The pole p of the unit-DC-gain first-order low-pass (1 - p) z^-1 / (1 - p z^-1) whose
+    -3 dB frequency is ``cutoff`` rad/s at sampling time ``dt`` s.
+
+    |q|^2 = (1 - p)^2 / (1 - 2 p cos(w T) + p^2) = 1/2 gives p^2 - 2 (2 - c) p + 1 = 0 with
+    c = cos(cutoff T), whose root inside the unit circle is p = (2 - c) - sqrt((2 - c)^2 - 1).
+    With d = 1 - c = 2 sin^2(cutoff T / 2) that is 1 + d - sqrt(d (2 + d)), which keeps its
+    digits where c is close to 1 (at 3.14 rad/s and 1 ms, d is 5e-6).
+    """
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt={dt!r}: the sampling time must be a finite number > 0 (s)")
+    if not (isinstance(cutoff, (int, float)) and math.isfinite(cutoff)
+            and 0 < cutoff < math.pi / dt):
+        raise ValueError(f"cutoff={cutoff!r}: must be in (0, {math.pi / dt:.6g}) rad/s "
+                         f"(0 to Nyquist at dt = {dt} s)")
+    d = 2.0 * math.sin(0.5 * cutoff * dt) ** 2
+    return 1.0 + d - math.sqrt(d * (2.0 + d))
