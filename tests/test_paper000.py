@@ -173,3 +173,77 @@ def test_the_paper_against_itself(report):
     for metric in ("rc.reference.fig6_caption", "rc.reference.eq27_as_printed", "rc.motor.torque_constant",
                    "rc.plant.eq21_B"):
         assert rows[metric]["status"] == "paper_inconsistent"
+
+
+def _last_period(out, run, name):
+    return _column(out / f"{run}.csv", name)[-1 - 2000:-1]
+
+
+def test_every_period_has_its_rms_and_largest_error_from_the_recorded_run(report):
+    out, rows, _ = report
+    for run, prefix in (("rc.nominal", "rc"), ("lq", "lq"), ("rc.pd_only", "rc.pd_only")):
+        error = _column(out / f"{run}.csv", "ref.r") - _column(out / f"{run}.csv", "plant.x1")
+        periods = error[:-1].reshape(10, 2000)
+        for k in range(10):
+            assert ours(rows, f"{prefix}.rms_error.period{k + 1}") == pytest.approx(
+                np.sqrt(np.mean(periods[k] ** 2)), rel=1e-12)
+            assert ours(rows, f"{prefix}.max_error.period{k + 1}") == pytest.approx(
+                np.max(np.abs(periods[k])), rel=1e-12)
+
+
+def test_eqs_3_and_4_reproduce_the_loop_and_predict_its_steady_state(report):
+    out, rows, _ = report
+    for metric in ("rc.eq4.error_vs_loop", "rc.eq3.output_vs_loop",
+                   "rc.coupling_spring_784_m2_2p34.eq4.error_vs_loop"):
+        assert rows[metric]["status"] == "reproduced" and ours(rows, metric) <= rc.EQ4_TOLERANCE_M
+    # independent of eq. 4: the Fourier coefficients of the recorded error in period 10
+    error = _last_period(out, "rc.nominal", "ref.r") - _last_period(out, "rc.nominal", "plant.x1")
+    spectrum = np.abs(np.fft.rfft(error)) / 1000
+    # the loop has not quite settled: the C1 loop's start-up ring (damping 0.04 1/s) is left
+    assert spectrum[1] / 1.0 == pytest.approx(ours(rows, "rc.eq4.error_gain.w0"), rel=0.025)
+    assert spectrum[2] / (0.4 * math.sqrt(2)) == pytest.approx(ours(rows, "rc.eq4.error_gain.2w0"), rel=0.025)
+    assert ours(rows, "rc.eq4.steady_state_rms_error") == pytest.approx(
+        ours(rows, "rc.rms_error.period10"), rel=0.025)
+
+
+def test_the_lq_lag_from_the_frequency_response_is_the_recorded_phase(report):
+    out, rows, _ = report
+    for run in ("lq", "lq.printed_gains", "lq.printed_nbar"):
+        r, x1 = _last_period(out, run, "ref.r"), _last_period(out, run, "plant.x1")
+        ratio = np.fft.rfft(x1) / np.fft.rfft(r)
+        for k, name in ((1, "w0"), (2, "2w0")):
+            lag = -np.angle(ratio[k]) / (k * math.pi) * 1e3
+            assert ours(rows, f"{run}.lag.frequency_response.{name}") == pytest.approx(lag, abs=1e-6)
+        # the cross-correlation lag, quantised to the 1 ms step, lies between the two harmonics'
+        lags = [ours(rows, f"{run}.lag.frequency_response.{n}") for n in ("w0", "2w0")]
+        assert min(lags) - 1.0 <= ours(rows, f"{run}.lag") <= max(lags) + 1.0
+
+
+def test_table1_k_with_the_printed_prefilter_overshoots_by_its_dc_gain(report):
+    out, rows, _ = report
+    r, x1 = _last_period(out, "lq.printed_nbar", "ref.r"), _last_period(out, "lq.printed_nbar", "plant.x1")
+    assert ours(rows, "lq.printed_nbar.output_peak_over_reference") == pytest.approx(
+        100 * (np.max(np.abs(x1)) / np.max(np.abs(r)) - 1))
+    # the same K as lq, with 721.03 in place of the unit-DC-gain prefilter: x1 scales by their ratio
+    scale = 721.03 / ours(rows, "lq.nbar")
+    x1_unit = _last_period(out, "lq", "plant.x1")
+    assert x1 == pytest.approx(scale * x1_unit, abs=1e-9)
+
+
+def test_c1_direct_term_is_the_first_sample(report):
+    _, rows, _ = report
+    assert rows["rc.controller.c1_direct_term"]["status"] == "paper_inconsistent"
+    assert ours(rows, "rc.controller.c1_direct_term") == 75637.5
+    assert ours(rows, "rc.peak_voltage") == pytest.approx(75637.5 * 0.4)
+
+
+def test_the_swapped_controller_report_says_what_ran(fmu_dir, tmp_path):
+    rows, text, figure_names = rc.run(tmp_path, controller="lq")
+    write_report(tmp_path, "rc", rows, text, figure_names)
+    report_text = (tmp_path / "report.md").read_text()
+    assert report_text.splitlines()[0].startswith("# rc --controller lq")
+    assert "\n# rc\n" not in report_text
+    for row in rows:
+        assert not row.note.startswith(";"), row
+        assert "after learning" not in row.note, row
+    assert rows[0].metric == "lq.rms_error.period1"
