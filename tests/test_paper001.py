@@ -127,3 +127,49 @@ def test_figures_csv_and_report_are_written(run):
     payload = json.loads((out_dir / "metrics.json").read_text())
     assert len(payload["rows"]) == len(rows)
     assert "T_f" in (out_dir / "report.md").read_text()
+
+
+def test_the_papers_own_controller_is_cosimulated_beside_the_boundary_gain(run):
+    out_dir = run[0]
+    with open(out_dir / "shaped.nominal.paper_gain.csv") as handle:
+        names = handle.readline().strip().split(",")
+    data = np.loadtxt(out_dir / "shaped.nominal.paper_gain.csv", delimiter=",", skiprows=1)
+    column = {name: data[:, i] for i, name in enumerate(names)}
+    move_time = column["ref.move_time"][0]
+    after = (column["time"] >= move_time) & (column["time"] <= move_time + experiment.WINDOW_S)
+    for mass in ("x1", "x2"):
+        # the CSV holds every 10th sample, so its window starts up to 10 ms after T_f, where the
+        # masses still move at up to ~0.5 mm/s: 5 um of the ~1 mm peak-to-peak
+        recorded = np.ptp(column[f"plant.{mass}"][after])
+        assert value(run, f"pid.cosim.paper_gain.residual_vibration_{mass}") == pytest.approx(recorded, rel=1e-2)
+    # the controller is eq. 22's: u - F_ref = 4.70 e' + 3.76 e + 1.504 int e; at the boundary gain it
+    # differs, so the two runs are not the same
+    assert value(run, "pid.cosim.paper_gain.residual_vibration_x2") != value(
+        run, "pid.cosim.residual_vibration_x2.nominal")
+    assert run[1]["pid.cosim.paper_gain.undershoot_pct.x2"].paper == 0.1
+
+
+def test_undershoot_verdict_states_its_reading_of_about():
+    assert experiment.undershoot_verdict(0.12).startswith("matches ('about 0.1 %' read as 0.05-0.2 %")
+    assert experiment.undershoot_verdict(0.0042).startswith("differs (24x below")
+    assert experiment.undershoot_verdict(0.5).startswith("differs (5.0x above")
+
+
+def test_the_summary_counts_every_row_whose_verdict_finds_the_paper_inconsistent(run):
+    _, _, rows, text, _ = run
+    inconsistent = [r for r in rows if r.verdict.startswith("paper inconsistent")]
+    assert all(r.status == "paper_inconsistent" for r in inconsistent)
+    assert {r.metric for r in rows if r.status == "paper_inconsistent"} == {r.metric for r in inconsistent}
+    # the five the notes establish: Fig. 7's zero, +/-30 % against 1.2 omega_n, 36.95 against the
+    # paper's rule, the gain axis K_D, 4.70 past eq. 19's boundary
+    for metric in ("pid.sec31.heavy_tool.zero_50.klmin", "pid.sec31.heavy_tool.freq_p30.klmin",
+                   "pid.sec31.heavy_tool.gain_m20.klmin", "pid.sec31.light_tool.zero_50.kl_eq14",
+                   "pid.benchmark.closeness_gain"):
+        assert run[1][metric].status == "paper_inconsistent", metric
+    assert f"({len(inconsistent)} rows `paper inconsistent`)" in text
+
+
+def test_the_prose_undershoot_is_what_every_spring_case_gives(run):
+    _, by_id, _, text, _ = run
+    largest = max(by_id[f"pid.cosim.undershoot_pct.{m}.{c}"].ours for m in ("x1", "x2") for c in CASES)
+    assert f"at most {largest:.2g} %" in text.replace("\n", " ")

@@ -160,7 +160,13 @@ def test_design_rows_cover_the_printed_numbers():
                    "benchmark.klmin_stability", "benchmark.klmin_spring_error"]:
         key = f"pid.sec31.{metric}" if not metric.startswith("benchmark") else f"pid.{metric}"
         assert rows[key].status == "reproduced", key
-    assert rows["pid.sec31.heavy_tool.gain_m20.klmin"].status == "differs"
+    # where a reading the paper states misses its own number, the paper contradicts itself
+    for metric in ["heavy_tool.gain_m20.klmin", "heavy_tool.zero_50.klmin", "heavy_tool.freq_p30.klmin",
+                   "heavy_tool.freq_m30.klmin", "heavy_tool.zero_50.freq_p20.klmin",
+                   "light_tool.zero_50.kl_eq14", "fig7_caption.kl"]:
+        assert rows[f"pid.sec31.{metric}"].status == "paper_inconsistent", metric
+    for metric in ["closeness_gain", "kd", "kp", "ki", "pc1_real", "omega_c", "omega_gap"]:
+        assert rows[f"pid.benchmark.{metric}"].status == "paper_inconsistent", metric
 
 
 def test_controller_at_the_paper_gain_and_the_omega_gap_to_its_printed_digit():
@@ -173,8 +179,50 @@ def test_controller_at_the_paper_gain_and_the_omega_gap_to_its_printed_digit():
     assert rows["pid.benchmark.kd"].ours < 4.6
     # the gap at our gain rounds to 0.8 (printed 0.7); at the paper's gain to 0.7
     assert round(rows["pid.benchmark.omega_gap"].ours, 1) == 0.8
-    assert rows["pid.benchmark.omega_gap"].status == "differs"
+    assert rows["pid.benchmark.omega_gap"].status == "paper_inconsistent"
     assert rows["pid.benchmark.at_paper_gain.omega_gap"].status == "reproduced"
+
+
+def test_the_other_readings_of_eq_19_and_their_gains():
+    rows = {r.metric: r for r in pid.design_rows()}
+    # independent of the brentq: closed-loop poles of D + K N at each row's gain
+    numerator = np.polymul([1.0, 0.8, 0.32], [1.0, 0.0, 1.0])
+    denominator = np.polymul([1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 2.0])
+    for name, quantity, target in (("omega_r_0p9", "omega_r", 0.9),
+                                   ("relative_to_pcl", "omega_c", 1 / 1.1),
+                                   ("printed_omega_c", "omega_c", 0.9048)):
+        gain = rows[f"pid.benchmark.closeness_gain.{name}"].ours
+        poles = np.roots(np.polyadd(denominator, gain * numerator))
+        upper = poles[poles.imag > 1e-9]
+        pole = upper[np.argmin(-upper.real / np.abs(upper))]
+        zeta = -pole.real / abs(pole)
+        value = abs(pole) * (np.sqrt(1 - 2 * zeta**2) if quantity == "omega_r" else 1.0)
+        assert value == pytest.approx(target, rel=1e-9), name
+    # only the printed omega_c leads back to 4.70; omega_r = 0.9 and |P| = 1/1.1 do not
+    assert rows["pid.benchmark.closeness_gain.printed_omega_c"].status == "reproduced"
+    for name in ("omega_r_0p9", "relative_to_pcl"):
+        assert rows[f"pid.benchmark.closeness_gain.{name}"].status == "differs"
+        assert rows[f"pid.benchmark.closeness_gain.{name}"].ours > 4.70
+
+
+def test_fig7_caption_gain_is_none_of_the_loci_gains_and_unstable():
+    rows = {r.metric: r for r in pid.design_rows()}
+    assert rows["pid.sec31.fig7_caption.mass_ratio"].status == "reproduced"
+    for zero in (complex(-20, 50), complex(-20, 120)):
+        for crossing in pid.stability_crossings(pid.HEAVY_TOOL, zero):
+            assert abs(pid.HEAVY_TOOL.m1 * crossing.gain - 5.834) > 0.5
+            assert abs(crossing.gain - 5.834) > 0.5
+    # independent: the caption's K_L with the caption's zero, as a python-control feedback loop
+    loop = control.tf(*pid._loop_polynomials(pid.HEAVY_TOOL, complex(-20, 50)))
+    closed = control.feedback(5.834 * loop, 1)
+    assert np.max(closed.poles().real) == pytest.approx(rows["pid.sec31.fig7_caption.largest_real_part"].ours,
+                                                        rel=1e-6)
+    assert rows["pid.sec31.fig7_caption.largest_real_part"].ours > 0
+
+
+def test_gain_for_pole_frequency_refuses_a_target_it_does_not_cross():
+    with pytest.raises(ValueError, match="does not cross"):
+        pid.gain_for_pole_frequency(BENCH, ZERO, 2.0, (1.1, 18.8))
 
 
 # ---- bad input -------------------------------------------------------------------------------

@@ -491,6 +491,31 @@ def design_pid(plant: TwoMassDesignPlant, zero: complex, gamma_pct: float,
                      crossings=tuple(closeness_crossings(plant, zero, gamma_pct)))
 
 
+def gain_for_pole_frequency(plant: TwoMassDesignPlant, zero: complex, target: float,
+                            bracket: tuple[float, float], quantity: str = "omega_c") -> float:
+    """The loop gain K_L (1/s) in ``bracket`` at which the least-damped closed-loop pole's
+    ``quantity`` ("omega_c" = |P_CL| or "omega_r", eq. 16) equals ``target`` rad/s (brentq).
+
+    Raises ValueError when the quantity does not cross the target inside the bracket, or jumps
+    across it there (the least-damped pole changing branch) instead of meeting it.
+    """
+    if quantity not in ("omega_c", "omega_r"):
+        raise ValueError(f"quantity must be 'omega_c' or 'omega_r', got {quantity!r}")
+    low, high = (_check("bracket", k, 0.0) for k in bracket)
+
+    def gap(kl: float) -> float:
+        return getattr(dominant_pole(plant, zero, kl), quantity) - target
+
+    if not gap(low) * gap(high) < 0:
+        raise ValueError(f"{quantity} of the least-damped pole does not cross {target:g} rad/s "
+                         f"for K_L in [{low:g}, {high:g}] 1/s")
+    gain = optimize.brentq(gap, low, high, xtol=1e-14, rtol=1e-14)
+    if abs(gap(gain)) > 1e-9 * target:
+        raise ValueError(f"{quantity} jumps across {target:g} rad/s at K_L = {gain:.6g} 1/s: "
+                         "the least-damped pole changes branch there")
+    return float(gain)
+
+
 # The paper's cases.
 LIGHT_TOOL = TwoMassDesignPlant(m1=0.2, m2=0.05, k=400.0, b=0.4)
 HEAVY_TOOL = TwoMassDesignPlant(m1=0.05, m2=0.2, k=400.0, b=0.4)
@@ -506,23 +531,40 @@ def benchmark_design() -> PidDesign:
                       error_plants=[dataclasses.replace(BENCHMARK, k=0.9 * BENCHMARK.k)])
 
 
+#: Fig. 7's caption: "closed-loop poles at K_L = 5.834 when M_r = 4.0 and Z_C = -20+50i"
+FIG7_CAPTION_KL = 5.834
+FIG7_CAPTION_MASS_RATIO = 4.0
+
+
 def _sec31_rows() -> list[Row]:
     rows = []
 
-    def kd_row(metric, plant, zero, paper, note, tolerance=0.002):
+    def kd_row(metric, plant, zero, paper, note, tolerance=0.002, against_text=""):
+        """A K_Lmin row on the paper's m1 K_L axis. against_text: how the reading follows the
+        paper's own words; when it then misses the printed number, the paper contradicts
+        itself and the row says so."""
         ours = plant.m1 * min_stable_gain(plant, zero) / plant.gain
-        rows.append(Row(metric, "N s/m", paper, ours, verdict(paper, ours, tolerance), note))
+        judged = verdict(paper, ours, tolerance)
+        if against_text and judged.startswith("differs"):
+            judged = f"paper inconsistent: {against_text} {judged.removeprefix('differs ')}"
+        rows.append(Row(metric, "N s/m", paper, ours, judged, note))
         return ours
 
     as_kd = "the paper's gain axis is m1 K_L = K_D (eq. 14's K_L is 1/m1 times this)"
     zero_50, zero_120 = complex(-20, 50), complex(-20, 120)
     kd_light_50 = kd_row("pid.sec31.light_tool.zero_50.klmin", LIGHT_TOOL, zero_50, 20.0,
                          f"m1 = 0.2, m2 = 0.05, z = -20+50i; {as_kd}")
-    rows.append(Row("pid.sec31.light_tool.zero_50.kl_eq14", "1/s", None,
-                    kd_light_50 / LIGHT_TOOL.m1, "", "K_L = K_D / m1 of eq. 14 at the same crossing"))
+    kl_eq14 = kd_light_50 / LIGHT_TOOL.m1
+    judged = verdict(20.0, kl_eq14, 0.002)
+    rows.append(Row("pid.sec31.light_tool.zero_50.kl_eq14", "1/s", 20.0, kl_eq14,
+                    judged if judged.startswith("matches")
+                    else f"paper inconsistent: eq. 14's K_L is not the printed gain "
+                         f"{judged.removeprefix('differs ')}",
+                    "K_L = K_D / m1 of eq. 14 at the same crossing: the text calls its gains K_L "
+                    f"(and eq. 14 defines K_L = K_D / m1), but the printed 20.0 is K_D = m1 K_L"))
     crossings = stability_crossings(LIGHT_TOOL, zero_120)
     rows.append(Row("pid.sec31.light_tool.zero_120.crossings", "", 3, len(crossings),
-                    "matches" if len(crossings) == 3 else "differs",
+                    "matches (exactly)" if len(crossings) == 3 else "differs (not 3)",
                     "gains with closed-loop poles on the imaginary axis, z = -20+120i"))
     by_size = sorted(crossings, key=lambda c: c.gain, reverse=True)
     for name, paper, crossing in zip(["k1", "k2", "k3"], [57.4, 15.6, 49.1],
@@ -540,7 +582,8 @@ def _sec31_rows() -> list[Row]:
     nominal = kd_row("pid.sec31.heavy_tool.zero_120.klmin", HEAVY_TOOL, zero_120, 30.8,
                      f"m1 = 0.05, m2 = 0.2, z = -20+120i; {text_zero}")
     kd_row("pid.sec31.heavy_tool.zero_50.klmin", HEAVY_TOOL, zero_50, 30.8,
-           "z = -20+50i as the text says: not the printed number")
+           "z = -20+50i as the text says: not the printed number",
+           against_text="the text's zero -20+50i does not give its printed gain")
     for sign, paper in [(1.0, 56.44), (-1.0, 15.04)]:
         tag = "p" if sign > 0 else "m"
         kd_row(f"pid.sec31.heavy_tool.freq_{tag}20.klmin", actual_plant(HEAVY_TOOL, 20.0 * sign),
@@ -548,19 +591,58 @@ def _sec31_rows() -> list[Row]:
                                 "caption and the text's omega_a = 1.2/0.8 omega_n), z = -20+120i")
         kd_row(f"pid.sec31.heavy_tool.freq_{tag}30.klmin", actual_plant(HEAVY_TOOL, 30.0 * sign),
                zero_120, paper, f"the +/-30 % reading (omega_a = {1 + 0.3 * sign:g} omega_n) "
-                                "does not give the printed number")
+                                "does not give the printed number",
+               against_text=f"the text says {'+' if sign > 0 else '-'}30 % and omega_a = "
+                            f"{1 + 0.2 * sign:g} omega_n in one sentence; 30 % misses the gain")
         kd_row(f"pid.sec31.heavy_tool.zero_50.freq_{tag}20.klmin",
                actual_plant(HEAVY_TOOL, 20.0 * sign), zero_50, paper,
-               "z = -20+50i with the 20 % error: not the printed number either")
-    exact = kd_row("pid.sec31.heavy_tool.gain_m20.klmin", actual_plant(HEAVY_TOOL, 0.0, -20.0),
-                   zero_120, 36.95, "exact K_Lmin / g_a with g_a = 0.8 (the paper's own rule)")
+               "z = -20+50i with the 20 % error: not the printed number either",
+               against_text="the text's zero -20+50i does not give its printed gain")
     rule = nominal * 1.2
+    exact = kd_row("pid.sec31.heavy_tool.gain_m20.klmin", actual_plant(HEAVY_TOOL, 0.0, -20.0),
+                   zero_120, 36.95,
+                   f"exact K_Lmin / g_a with g_a = 0.8, the paper's own rule; the printed 36.95 is "
+                   f"1.2 K_Lmin = {rule:.4g} (row gain_m20.paper_rule)",
+                   against_text="the paper's rule, K_Lmin times 1/g_a, does not give its 36.95")
     rows.append(Row("pid.sec31.heavy_tool.gain_m20.paper_rule", "N s/m", 36.95, rule,
                     verdict(36.95, rule, 0.002),
                     f"the printed number is K_Lmin (1 - delta/100) = 1.2 K_Lmin, not K_Lmin / g_a = "
                     f"{exact:.4g}: with g_a = 0.8 it gives a loop gain {0.8 * rule:.4g} below the "
                     f"crossing {nominal:.4g}, i.e. unstable"))
+    rows += _fig7_caption_rows(zero_50, zero_120)
     return rows
+
+
+def _fig7_caption_rows(zero_50: complex, zero_120: complex) -> list[Row]:
+    """Fig. 7's caption, "K_L = 5.834 when M_r = 4.0 and Z_C = -20+50i", against the locus."""
+    mass_ratio = HEAVY_TOOL.mass_ratio
+    crossing_gains = {zero: [HEAVY_TOOL.m1 * c.gain for c in stability_crossings(HEAVY_TOOL, zero)]
+                      for zero in (zero_50, zero_120)}
+    listed = "; ".join(f"z = {z.real:g}+{z.imag:g}i: " + ", ".join(f"{g:.4g}" for g in gains)
+                       for z, gains in crossing_gains.items())
+    figure_gain = HEAVY_TOOL.m1 * min_stable_gain(HEAVY_TOOL, zero_120)
+    readings = {(zero, axis): float(closed_loop_poles(
+        HEAVY_TOOL, zero, FIG7_CAPTION_KL / (HEAVY_TOOL.m1 if axis == "K_D" else 1.0)).real.max())
+        for zero in (zero_50, zero_120) for axis in ("K_L", "K_D")}
+    caption = readings[zero_50, "K_L"]
+    others = ", ".join(f"{axis} with z = {z.real:g}+{z.imag:g}i: {value:.3g}"
+                       for (z, axis), value in readings.items() if (z, axis) != (zero_50, "K_L"))
+    return [
+        Row("pid.sec31.fig7_caption.mass_ratio", "", FIG7_CAPTION_MASS_RATIO, mass_ratio,
+            printed_digits_verdict(FIG7_CAPTION_MASS_RATIO, mass_ratio, 1),
+            "M_r = m2 / m1 of the text's Fig. 7 plant, m1 = 0.05, m2 = 0.2"),
+        Row("pid.sec31.fig7_caption.kl", "N s/m", FIG7_CAPTION_KL, figure_gain,
+            "paper inconsistent: the caption's K_L = 5.834 is none of the locus's gains",
+            f"ours: the gain at which the text places the figure's poles, K_Lmin = 30.8 on its m1 "
+            f"K_L axis (z = -20+120i, the zero its gains follow from); the gains with poles on "
+            f"the imaginary axis are {listed} (m1 K_L; eq. 14's K_L is 20 times these): none is "
+            f"5.834, nor is 5.834 / m1 = {FIG7_CAPTION_KL / HEAVY_TOOL.m1:.4g}",
+            status="paper_inconsistent"),
+        Row("pid.sec31.fig7_caption.largest_real_part", "1/s", None, caption,
+            "unstable (a pole right of the axis)" if caption > 0 else "stable",
+            f"largest real part of the closed-loop poles at the caption's K_L = 5.834 (eq. 14) with "
+            f"its z = -20+50i; at 5.834 read as {others} 1/s: unstable in every reading"),
+    ]
 
 
 def _benchmark_rows() -> list[Row]:
@@ -574,6 +656,15 @@ def _benchmark_rows() -> list[Row]:
     at_paper = dominant_pole(BENCHMARK, BENCHMARK_ZERO, paper_gain)
     ours = design.dominant
     gap = 100.0 * (ours.omega_c - ours.omega_r) / ours.omega_c
+
+    def past_boundary(judged: str, why: str) -> str:
+        """Our number at the eq. 19 boundary against the paper's, which is that of its 4.70: the
+        paper contradicts its own condition wherever the two differ."""
+        if judged.startswith("matches"):
+            return judged
+        return f"paper inconsistent: {why} {judged.removeprefix('differs ')}"
+
+    follows = "follows from the paper's 4.70, past its own eq. 19 boundary"
     rows = [
         Row("pid.benchmark.klmin_stability", "1/s", 0.988, kl_nominal, verdict(0.988, kl_nominal, 0.001),
             "imaginary-axis crossing at w = 0.5657 rad/s, m1 = m2 = k = 1, b = 0, z = -0.4+0.4i"),
@@ -581,16 +672,37 @@ def _benchmark_rows() -> list[Row]:
             f"spring k 10 % low (k = 0.9); k 10 % high gives {kl_spring_high:.4g}, the natural "
             f"frequency 10 % low {kl_freq_low:.4g}: the printed value is the low spring"),
         Row("pid.benchmark.closeness_gain", "1/s", 4.70, design.kl_closeness.gain,
-            verdict(4.70, design.kl_closeness.gain, 0.005),
-            f"exact {design.kl_closeness.how} of |P_CL| = 0.9 |Z_P|; the paper's 4.70 gives "
-            f"|P_C1| = {at_paper.omega_c:.4f} > 0.9, i.e. a gain past the boundary"),
-        Row("pid.benchmark.kd", "N s/m", 4.70, design.kd, verdict(4.70, design.kd, 0.005),
+            past_boundary(verdict(4.70, design.kl_closeness.gain, 0.005),
+                          "the paper's 4.70 is past the boundary its own eq. 19 sets"),
+            f"exact {design.kl_closeness.how} of |P_CL| = 0.9 |Z_P|, the smallest gain meeting "
+            f"eq. 19; the paper's 4.70 gives |P_C1| = {at_paper.omega_c:.4f} > 0.9, i.e. a gain "
+            "past the boundary, and its printed P_C1 is that of 4.70 (rows at_paper_gain.*)"),
+        Row("pid.benchmark.kd", "N s/m", 4.70, design.kd,
+            past_boundary(verdict(4.70, design.kd, 0.005), follows),
             "K_D = m1 max(K_L stability, K_L closeness), m1 = 1"),
-        Row("pid.benchmark.kp", "N/m", 3.76, design.kp, verdict(3.76, design.kp, 0.005),
-            "K_p = 0.8 K_D (eq. 22)"),
-        Row("pid.benchmark.ki", "N/(m s)", 1.50, design.ki, verdict(1.50, design.ki, 0.005),
-            "K_i = 0.32 K_D (eq. 22)"),
+        Row("pid.benchmark.kp", "N/m", 3.76, design.kp,
+            past_boundary(verdict(3.76, design.kp, 0.005), follows), "K_p = 0.8 K_D (eq. 22)"),
+        Row("pid.benchmark.ki", "N/(m s)", 1.50, design.ki,
+            past_boundary(verdict(1.50, design.ki, 0.005), follows), "K_i = 0.32 K_D (eq. 22)"),
     ]
+    # the other readings of eq. 19 the text admits, each as the gain at which it is met
+    bracket = (design.kl_stability, 4.0 * paper_gain)
+    readings = [
+        ("omega_r_0p9", "omega_r", 0.9,
+         "the band read on the resonant frequency: omega_r = omega_c sqrt(1 - 2 zeta^2) = 0.9 "
+         "(eq. 16), the frequency m1 rings at"),
+        ("relative_to_pcl", "omega_c", abs(BENCHMARK.zero) / 1.1,
+         "eq. 18's fraction taken of |P_CL| instead of |Z_P|: |Z_P| - |P_CL| < 0.1 |P_CL|, "
+         "i.e. |P_CL| = 1/1.1"),
+        ("printed_omega_c", "omega_c", 0.9048,
+         "the gain whose least-damped pole has the printed omega_c = 0.9048"),
+    ]
+    for name, quantity, target, how in readings:
+        gain = gain_for_pole_frequency(BENCHMARK, BENCHMARK_ZERO, target, bracket, quantity)
+        rows.append(Row(f"pid.benchmark.closeness_gain.{name}", "1/s", paper_gain, gain,
+                        printed_digits_verdict(paper_gain, gain, 2),
+                        f"{how}: {quantity} = {target:.5g} rad/s at this K_L (brentq on the "
+                        f"least-damped pole); ours at |P_CL| = 0.9: {design.kl_closeness.gain:.4g}"))
     # G_c at the paper's own gain, beside ours: the printed (4.70 s^2 + 3.76 s + 1.50)/s
     paper_kp, paper_ki, paper_kd = pid_gains(BENCHMARK.m1 * paper_gain / BENCHMARK.gain,
                                              BENCHMARK_ZERO)
@@ -601,13 +713,15 @@ def _benchmark_rows() -> list[Row]:
                         printed_digits_verdict(paper, value, decimals),
                         f"G_c of eq. 12 at the paper's K_L = {paper_gain:.2f} (ours at "
                         f"{design.kl:.4g}: row pid.benchmark.{name})"))
+    on_circle = "the printed pole is that of 4.70, off the |P| = 0.9 circle its P_C1 must lie on"
     for name, paper, value, unit, tolerance in [
             ("pc1_real", -0.0756, ours.pole.real, "rad/s", 0.005),
             ("pc1_imag", 0.9016, ours.pole.imag, "rad/s", 0.0005),
             ("theta_c", 85.2, ours.theta_deg, "deg", 0.0006),
             ("omega_c", 0.9048, ours.omega_c, "rad/s", 0.0005),
             ("omega_r", 0.8984, ours.omega_r, "rad/s", 0.0005)]:
-        rows.append(Row(f"pid.benchmark.{name}", unit, paper, value, verdict(paper, value, tolerance),
+        rows.append(Row(f"pid.benchmark.{name}", unit, paper, value,
+                        past_boundary(verdict(paper, value, tolerance), on_circle),
                         f"least-damped closed-loop pole at our K_L = {design.kl:.4f}"))
     for name, paper, value, unit, tolerance in [
             ("pc1_real", -0.0756, at_paper.pole.real, "rad/s", 0.005),
@@ -619,7 +733,8 @@ def _benchmark_rows() -> list[Row]:
                         verdict(paper, value, tolerance),
                         "the same quantity at the paper's K_L = 4.70: its printed values follow"))
     paper_gap = 100.0 * (at_paper.omega_c - at_paper.omega_r) / at_paper.omega_c
-    rows.append(Row("pid.benchmark.omega_gap", "%", 0.7, gap, printed_digits_verdict(0.7, gap, 1),
+    rows.append(Row("pid.benchmark.omega_gap", "%", 0.7, gap,
+                    past_boundary(printed_digits_verdict(0.7, gap, 1), follows),
                     "(omega_c - omega_r) / omega_c at our K_L; judged to the printed digit"))
     rows.append(Row("pid.benchmark.at_paper_gain.omega_gap", "%", 0.7, paper_gap,
                     printed_digits_verdict(0.7, paper_gap, 1), "the same at the paper's K_L = 4.70"))
@@ -680,8 +795,9 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
         phi = np.linspace(np.pi / 2, np.pi, 200)
         axes.plot(radius * np.cos(phi), radius * np.sin(phi), "k--", lw=0.8)
     for label, point in points:
-        axes.plot(point.real, point.imag, "ks", ms=5)
-        axes.annotate(label, (point.real, point.imag), textcoords="offset points", xytext=(5, 5))
+        # hollow, so that a closed-loop pole on the same spot shows through
+        axes.plot(point.real, point.imag, "ks", ms=9, mfc="none")
+        axes.annotate(label, (point.real, point.imag), textcoords="offset points", xytext=(6, 6))
     axes.axvline(0.0, color="k", lw=0.5)
     axes.set_xlabel("real part of s [rad/s]")
     axes.set_ylabel("imaginary part of s [rad/s]")
@@ -694,7 +810,8 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
         axes.plot([], [], "k--", lw=0.8, label="|s| = " + ", ".join(f"{r:.3g}" for r in circles)
                   + " rad/s (eq. 19 band)")
     if points:
-        axes.plot([], [], "ks", ms=5, ls="none", label="P_C: a closed-loop pole crossing an eq. 19 circle")
+        axes.plot([], [], "ks", ms=9, mfc="none", ls="none",
+                  label="P_C: a closed-loop pole crossing an eq. 19 circle")
     if xlim is not None:
         axes.set_xlim(xlim)
     axes.set_ylim(ylim if ylim is not None else (0.0, None))
@@ -721,7 +838,8 @@ def figure_6(path) -> None:
 def figure_7(path) -> None:
     """Fig. 7: heavy tool with frequency errors of 0 and +/-20 %, poles at each K_Lmin.
 
-    Drawn with z = -20+120i, the zero that reproduces the printed gains (the caption says -20+50i).
+    Drawn with z = -20+120i, the zero that reproduces the printed gains (the caption says -20+50i
+    and K_L = 5.834, a gain of none of the loci: rows pid.sec31.fig7_caption.*).
     """
     zero = complex(-20, 120)
     curves = []
@@ -730,16 +848,23 @@ def figure_7(path) -> None:
         gain = min_stable_gain(plant, zero)
         curves.append(LocusCurve(f"omega_a = {1 + pct / 100:g} omega_n, m1 K_Lmin = {plant.m1 * gain:.2f}",
                                  plant, zero, (gain,), style))
-    plot_root_locus(curves, path, title="Fig. 7: m1 = 0.05, m2 = 0.2, z = -20+120i",
+    plot_root_locus(curves, path,
+                    title="Fig. 7 as we read it: m1 = 0.05, m2 = 0.2, z = -20+120i\n(the caption "
+                          f"prints z = -20+50i, poles at K_L = {FIG7_CAPTION_KL:g}, "
+                          f"M_r = {FIG7_CAPTION_MASS_RATIO:.1f})",
                     xlim=(-60, 30), ylim=(0, 140))
 
 
 def figure_11(path) -> None:
-    """Fig. 11: benchmark locus, the eq. 19 circles, P_C1..P_C3 and the poles at the design gain."""
+    """Fig. 11: benchmark locus, the eq. 19 circles, P_C1..P_C3 and the poles at the design gain.
+
+    The real axis is drawn to the leftmost closed-loop pole at that gain, so all five show
+    (the upper half plane holds one of each conjugate pair)."""
     design = benchmark_design()
     low, high = closeness_band(BENCHMARK, BENCHMARK_GAMMA_PCT)
-    plot_root_locus([LocusCurve(f"z = -0.4+0.4i, poles at K_L = {design.kl:.3f}", BENCHMARK,
+    leftmost = float(closed_loop_poles(BENCHMARK, BENCHMARK_ZERO, design.kl).real.min())
+    plot_root_locus([LocusCurve(f"z = -0.4+0.4i, poles at K_L = {design.kl:.3f} (3 of 5: the upper half)", BENCHMARK,
                                 BENCHMARK_ZERO, (design.kl,))],
                     path, circles=(low, high), title="Fig. 11: benchmark, m1 = m2 = k = 1, b = 0",
-                    xlim=(-1.6, 0.4), ylim=(0, 1.6),
+                    xlim=(min(-1.6, 1.1 * leftmost), 0.4), ylim=(-0.05, 1.6),
                     points=[(f"P_C{i}", c.pole) for i, c in enumerate(design.crossings, start=1)])

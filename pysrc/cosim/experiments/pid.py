@@ -36,6 +36,12 @@ FILTER_TAUS = {"tau_0p01": 0.01, "tau_0p1": 0.1, "tau_1": 1.0}
 COSIMULATED_FILTER = "tau_1"
 SPECTRUM_RESOLUTION = 0.002     # rad/s
 PAPER_UNDERSHOOT_PCT = 0.1
+#: the text's "about 0.1 % of travel", read as within a factor of 2 of it
+ABOUT_FACTOR = 2.0
+#: titles of the spring cases in figures
+SPRING_TITLES = {"nominal": "nominal spring, k = 1 (the design's)",
+                 "spring_0p9": "spring 10 % soft, k = 0.9 (the design's: 1)",
+                 "spring_1p1": "spring 10 % stiff, k = 1.1 (the design's: 1)"}
 
 
 @dataclass
@@ -159,6 +165,12 @@ def run(out_dir: Path) -> tuple[list[Row], str, list[str]]:
     filtered = run_move(f"shaped.nominal.{COSIMULATED_FILTER}",
                         pid_gains(design, FILTER_TAUS[COSIMULATED_FILTER]), out_dir, pid.BENCHMARK,
                         True, move_times[True])
+    # the paper's own controller, eq. 22 (K_L = 4.70), beside the eq. 19 boundary gain we run
+    paper_kp, paper_ki, paper_kd = pid.pid_gains(
+        pid.BENCHMARK.m1 * pid.BENCHMARK_PAPER_KL / pid.BENCHMARK.gain, pid.BENCHMARK_ZERO)
+    paper_gain = run_move("shaped.nominal.paper_gain",
+                          {"Kp": paper_kp, "Ki": paper_ki, "Kd": paper_kd, "tau": 0.0}, out_dir,
+                          pid.BENCHMARK, True, move_times[True])
 
     rows = pid.design_rows()
     rows += _move_rows(shaped_moves, bang_bang_moves)
@@ -166,6 +178,7 @@ def run(out_dir: Path) -> tuple[list[Row], str, list[str]]:
     rows += _spectrum_rows(spectra)
     rows += _mode_rows(design, shaped_moves["nominal"], bang_bang_moves["nominal"])
     rows += _filter_rows(design, shaped_moves["nominal"], filtered)
+    rows += _paper_gain_rows(design, shaped_moves["nominal"], paper_gain)
     written = _figures(out_dir, shaped_moves, bang_bang_moves, spectra)
     return rows, _text(design, shaped_moves["nominal"], rows), written
 
@@ -208,9 +221,8 @@ def _move_rows(shaped: dict[str, Move], bang_bang: dict[str, Move]) -> list[Row]
         for mass in ("x1", "x2"):
             undershoot = ours_move.undershoot_pct(getattr(ours_move, mass))
             paper = PAPER_UNDERSHOOT_PCT if case == "nominal" else None
-            judgement = (f"differs ({paper / undershoot:.0f}x below the paper's 'about "
-                       f"{PAPER_UNDERSHOOT_PCT:g} %')" if paper and undershoot > 0 else "")
-            rows.append(Row(f"pid.cosim.undershoot_pct.{mass}.{case}", "%", paper, undershoot, judgement,
+            rows.append(Row(f"pid.cosim.undershoot_pct.{mass}.{case}", "%", paper, undershoot,
+                            undershoot_verdict(undershoot) if paper else "",
                             f"(x_f - min {mass}) / x_f after the move, shaped, {spring}"))
     for mass in ("x1", "x2"):
         for label, move_ in (("shaped", nominal), ("bang_bang", rival)):
@@ -226,6 +238,51 @@ def _move_rows(shaped: dict[str, Move], bang_bang: dict[str, Move]) -> list[Row]
             "max |u_real|, shaped, nominal; F_max = 0.05 N bounds only the profile (F_peak = F_max)"),
         Row("pid.cosim.bang_bang.u_real.peak", "N", None, peaks["bb"], _limit_verdict(peaks["bb"]),
             "max |u_real|, bang-bang, nominal"),
+    ]
+    return rows
+
+
+def undershoot_verdict(undershoot_pct: float) -> str:
+    """The text's "about 0.1 % of travel" read as within a factor ABOUT_FACTOR of 0.1 %."""
+    low, high = PAPER_UNDERSHOOT_PCT / ABOUT_FACTOR, PAPER_UNDERSHOOT_PCT * ABOUT_FACTOR
+    rule = f"'about {PAPER_UNDERSHOOT_PCT:g} %' read as {low:g}-{high:g} %"
+    if low <= undershoot_pct <= high:
+        return f"matches ({rule})"
+    if undershoot_pct < low:
+        how = f"{PAPER_UNDERSHOOT_PCT / undershoot_pct:.0f}x below" if undershoot_pct > 0 else "none"
+    else:
+        how = f"{undershoot_pct / PAPER_UNDERSHOOT_PCT:.1f}x above"
+    return f"differs ({how}; {rule})"
+
+
+def _paper_gain_rows(design: pid.PidDesign, boundary: Move, paper: Move) -> list[Row]:
+    """The shaped move with the paper's G_c of eq. 22 beside the same move at our boundary gain."""
+    controller = (f"the paper's G_c = ({pid.BENCHMARK_PAPER_KL:.2f} s^2 + "
+                  f"{0.8 * pid.BENCHMARK_PAPER_KL:.2f} s + {0.32 * pid.BENCHMARK_PAPER_KL:.3f})/s "
+                  "(eq. 22, K_L = 4.70), shaped move, nominal spring")
+    ours = f"at our boundary gain K_D = {design.kd:.4g}"
+    rows = []
+    for mass in ("x1", "x2"):
+        value, at_boundary = (move.residual(getattr(move, mass)) for move in (paper, boundary))
+        rows.append(Row(f"pid.cosim.paper_gain.residual_vibration_{mass}", "m", None, value,
+                        f"{value / at_boundary:.3g} x the boundary gain's",
+                        f"{controller}; peak-to-peak over [T_f, T_f + {WINDOW_S:g} s]; {ours}: "
+                        f"{at_boundary:.4g} m; the paper: no residual vibration"))
+    for mass in ("x1", "x2"):
+        value = paper.undershoot_pct(getattr(paper, mass))
+        at_boundary = boundary.undershoot_pct(getattr(boundary, mass))
+        rows.append(Row(f"pid.cosim.paper_gain.undershoot_pct.{mass}", "%", PAPER_UNDERSHOOT_PCT,
+                        value, undershoot_verdict(value),
+                        f"(x_f - min {mass}) / x_f after the move; {controller}; {ours}: "
+                        f"{at_boundary:.3g} %"))
+    peak, peak_boundary = (float(np.max(np.abs(move.u))) for move in (paper, boundary))
+    gap, gap_boundary = (float(np.max(np.abs(move.u - move.force))) for move in (paper, boundary))
+    rows += [
+        Row("pid.cosim.paper_gain.u_real.peak", "N", None, peak, _limit_verdict(peak),
+            f"max |u_real|; {controller}; {ours}: {peak_boundary:.4g} N"),
+        Row("pid.cosim.paper_gain.u_real_minus_target.max", "N", None, gap,
+            f"{100 * gap / F_MAX_N:.3g} % of F_max",
+            f"max |u_real - u_target|, the PID's share; {controller}; {ours}: {gap_boundary:.4g} N"),
     ]
     return rows
 
@@ -328,31 +385,39 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
     thin = slice(None, None, CSV_EVERY)
     time = nominal.time[thin]
 
-    fig, axis = plt.subplots(figsize=(7, 4))
-    _shade_band(axis, BENCHMARK_REFERENCE["omega_0"])
+    omega_0 = BENCHMARK_REFERENCE["omega_0"]
+    fig, axis = plt.subplots(figsize=(7, 4.6))
+    _shade_band(axis, omega_0, f"band {BAND[0] / omega_0:g}-{BAND[1] / omega_0:g} (w / w_0)")
     reference = np.max(spectra.bang_bang_target)
     for magnitude, label, style in ((spectra.shaped_target, "shaped", "b"),
                                     (spectra.bang_bang_target, "bang-bang", "k:")):
         decibels = 20 * np.log10(np.maximum(magnitude / reference, 1e-8))
-        axis.plot(spectra.omega / BENCHMARK_REFERENCE["omega_0"], decibels, style, label=label)
+        axis.plot(spectra.omega / omega_0, decibels, style, label=label)
     axis.set(xlabel="dimensionless frequency w / w_0", ylabel="|F(jw)| / max |F_bang-bang(jw)| [dB]",
              title="Fig. 5: spectrum of the shaped force profile", ylim=(-100, 5))
-    axis.legend()
+    # below the axes: inside, every corner of this plot holds a lobe of one of the curves
+    _legend_below(axis, 3)
     _save(fig, out_dir, "fig5_shaped_spectrum.png", written)
 
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5))
     top.plot(time, nominal.r[thin], "k--", lw=1.0, label="reference r")
     top.plot(time, nominal.x1[thin], "b", lw=1.0, label="x1")
     top.plot(time, nominal.x2[thin], "r", lw=1.0, label="x2")
-    top.set(ylabel="position [m]", title="Fig. 12: closed loop, shaped input with feedforward")
+    top.axvline(nominal.move_time, color="k", lw=0.6, ls=":",
+                label=f"end of the move, T_f = {nominal.move_time:.2f} s")
+    top.set(xlabel="time [s]", ylabel="position [m]",
+            title="Fig. 12: closed loop, shaped input with feedforward")
+    top.legend(loc="upper left", fontsize=8)
     after = time >= nominal.move_time
     for position, label, style in ((nominal.x1, "x1 - x_f", "b"), (nominal.x2, "x2 - x_f", "r")):
-        bottom.plot(time[after], 1e3 * (position[thin][after] - TRAVEL_M), style, lw=1.0, label=label)
-    bottom.axvline(nominal.move_time, color="k", lw=0.6)
-    bottom.set(xlabel="time [s]", ylabel="after the move [mm]")
+        bottom.plot(time[after] - nominal.move_time, 1e3 * (position[thin][after] - TRAVEL_M),
+                    style, lw=1.0, label=label)
+    bottom.axhline(0.0, color="k", lw=0.5)
+    bottom.set(xlabel="time after the move, t - T_f [s]", ylabel="x - x_f [mm]",
+               title=f"after the move: residual vibration over {WINDOW_S:g} s", xlim=(0, WINDOW_S))
+    bottom.legend(loc="upper right", fontsize=8)
     for axis in (top, bottom):
         axis.grid(True, alpha=0.3)
-        axis.legend(loc="best")
     _save(fig, out_dir, "fig12_position_response.png", written)
 
     fig, axis = plt.subplots(figsize=(8, 4))
@@ -366,35 +431,42 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
     axis.legend()
     _save(fig, out_dir, "fig13_control_input.png", written)
 
-    fig, axis = plt.subplots(figsize=(7, 4))
-    _shade_band(axis, 1.0)
+    fig, axis = plt.subplots(figsize=(7, 4.6))
+    _shade_band(axis, 1.0, f"band {BAND[0]:g}-{BAND[1]:g} rad/s")
     for magnitude, label, style in ((spectra.shaped_target, "u_target (shaped)", "k--"),
                                     (spectra.shaped_real, "u_real (shaped)", "b"),
                                     (spectra.bang_bang_real, "u_real (bang-bang)", "r:")):
         axis.semilogy(spectra.omega, np.maximum(magnitude, 1e-9), style, label=label)
     axis.set(xlabel="frequency [rad/s]", ylabel="|U(jw)| [N s]", ylim=(1e-6, None),
              title="Fig. 14: spectra of the control inputs")
-    axis.legend()
+    _legend_below(axis, 2)
     _save(fig, out_dir, "fig14_control_spectrum.png", written)
 
     fig, axes = plt.subplots(len(SPRINGS), 1, figsize=(8, 7), sharex=True)
-    for axis, (case, factor) in zip(axes, SPRINGS.items()):
+    for axis, case in zip(axes, SPRINGS):
         for moves, label, style in ((shaped, "shaped", "b"), (bang_bang, "bang-bang", "r:")):
             move_ = moves[case]
             window = move_.after()
             axis.plot(move_.time[window][thin] - move_.move_time,
                       1e3 * (move_.x2[window][thin] - TRAVEL_M), style, label=label)
-        axis.set(ylabel="x2 - x_f [mm]", title=f"{case}: k = {factor:g}")
+        axis.set(ylabel="x2 - x_f [mm]", title=SPRING_TITLES[case])
         axis.grid(True, alpha=0.3)
         axis.legend(loc="upper right")
     axes[-1].set_xlabel("time after the move [s]")
+    fig.suptitle("Residual vibration of the end tool x2: shaped against bang-bang")
     _save(fig, out_dir, "residual_vibration_x2.png", written)
     return written
 
 
-def _shade_band(axis, scale: float) -> None:
-    axis.axvspan(BAND[0] / scale, BAND[1] / scale, color="0.85", label="band 0.9-1.1 rad/s")
+def _shade_band(axis, scale: float, label: str) -> None:
+    """The band of eq. 11's notch, 0.9-1.1 rad/s, on an axis whose frequency is divided by scale."""
+    axis.axvspan(BAND[0] / scale, BAND[1] / scale, color="0.85", label=label)
     axis.grid(True, alpha=0.3)
+
+
+def _legend_below(axis, columns: int) -> None:
+    axis.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=columns, fontsize=8,
+                frameon=False)
 
 
 def _save(fig, out_dir: Path, name: str, written: list[str]) -> None:
@@ -410,7 +482,12 @@ def _text(design: pid.PidDesign, nominal: Move, rows: list[Row]) -> str:
     residual = value["pid.cosim.residual_vibration_x2.nominal"]
     ratios = [value[f"pid.cosim.residual_ratio.shaped_vs_bang_bang.x2.{case}"] for case in SPRINGS]
     undershoot = max(value[f"pid.cosim.undershoot_pct.{mass}.nominal"] for mass in ("x1", "x2"))
-    relation = "below" if undershoot < PAPER_UNDERSHOOT_PCT else "above"
+    undershoot_off = max(value[f"pid.cosim.undershoot_pct.{mass}.{case}"]
+                         for mass in ("x1", "x2") for case in SPRINGS if case != "nominal")
+    relation = "below" if max(undershoot, undershoot_off) < PAPER_UNDERSHOOT_PCT else "not all below"
+    inconsistent = sum(row.status == "paper_inconsistent" for row in rows)
+    paper_gain = {mass: value[f"pid.cosim.paper_gain.residual_vibration_{mass}"] for mass in ("x1", "x2")}
+    boundary = {mass: value[f"pid.cosim.residual_vibration_{mass}.nominal"] for mass in ("x1", "x2")}
     filtered = value[f"pid.filter.{COSIMULATED_FILTER}.residual_vibration_x2"] / residual
     return f"""
 Paper 001 (Y. J. Shin): PID designed by root locus, a shaped force profile as reference and
@@ -426,7 +503,26 @@ At the paper's gain the same zero gives its printed G_c = (4.70 s^2 + 3.76 s + 1
 {value["pid.benchmark.at_paper_gain.kp"]:.4g}, {value["pid.benchmark.at_paper_gain.ki"]:.4g}) and its
 pole numbers, omega gap {value["pid.benchmark.at_paper_gain.omega_gap"]:.3g} % included; at ours the
 gap is {value["pid.benchmark.omega_gap"]:.3g} %, which rounds to
-{round(value["pid.benchmark.omega_gap"], 1):g}, where the paper prints 0.7.
+{round(value["pid.benchmark.omega_gap"], 1):g}, where the paper prints 0.7. Eq. 19 read other ways
+does not give 4.70 either: the band on omega_r (= 0.9) is met from K_L =
+{value["pid.benchmark.closeness_gain.omega_r_0p9"]:.4g}, the fraction of |P_CL| in place of |Z_P|
+(|P_CL| = 1/1.1) from {value["pid.benchmark.closeness_gain.relative_to_pcl"]:.4g}; only the printed
+omega_c = 0.9048 leads back to {value["pid.benchmark.closeness_gain.printed_omega_c"]:.4g}
+(`pid.benchmark.closeness_gain.*`). The paper's own controller, eq. 22, is co-simulated too
+(`pid.cosim.paper_gain.*`): the shaped move then leaves x1 / x2
+{1e3 * paper_gain["x1"]:.3g} / {1e3 * paper_gain["x2"]:.3g} mm peak-to-peak, against
+{1e3 * boundary["x1"]:.3g} / {1e3 * boundary["x2"]:.3g} mm at the boundary gain.
+
+The paper against itself ({inconsistent} rows `paper inconsistent`): its section 3.1 gains are
+K_D = m1 K_L, not eq. 14's K_L (`pid.sec31.light_tool.zero_50.kl_eq14`); the text and Fig. 7 give
+the zero -20+50i, but its gains follow from -20+120i (`pid.sec31.heavy_tool.zero_50.*`); the text
+says +/-30 % and omega_a = 1.2 / 0.8 omega_n in one sentence, and only 20 % gives its gains
+(`freq_p30`, `freq_m30`); its 36.95 is 1.2 K_Lmin, not its own rule K_Lmin / g_a
+(`gain_m20.klmin`); Fig. 7's caption puts the poles at K_L = 5.834, a gain of none of the loci
+and one at which every reading of the loop is unstable (`pid.sec31.fig7_caption.*`); the
+benchmark's 4.70 lies past the boundary of its own eq. 19, and every benchmark number printed
+after it is that of 4.70, not of the boundary (`pid.benchmark.*` at our gain; they match at 4.70,
+`pid.benchmark.at_paper_gain.*`). Fig. 7 here is drawn as we read it, with z = -20+120i.
 
 Shaped input: eq. 10 with alpha_i = 2 x_i (tan x_i = x_i), which makes the force and the velocity
 exactly zero at both ends of the move for any coefficients; 10 terms and rho = 100, neither given
@@ -446,7 +542,10 @@ peak force and travel, with its own double integral as r and itself as the feedf
 Read with the numbers: the paper's "no residual vibration" holds in the sense that x2 keeps
 {ratios[0]:.3g} of the bang-bang residual ({1e3 * residual:.2g} mm peak-to-peak,
 {100 * residual / TRAVEL_M:.2g} % of travel; at most {max(ratios):.3g} with the spring 10 % off); the
-undershoot, at most {undershoot:.2g} % of travel, is {relation} the printed 0.1 %. The residual is not
+undershoot, {undershoot:.2g} % of travel at the nominal spring and at most {undershoot_off:.2g} % with
+the spring 10 % off, is {relation} the printed "about 0.1 %" (read as 0.05-0.2 %):
+{PAPER_UNDERSHOOT_PCT / undershoot:.0f}x and {PAPER_UNDERSHOOT_PCT / undershoot_off:.0f}x below it.
+The residual is not
 zero because the least-damped closed-loop pole is damped (zeta = {design.dominant.zeta:.3f}): what a
 mode keeps after the move is the force's Laplace transform at the pole, which weights the end of the
 move, not its spectrum on the imaginary axis where eq. 11 puts the notch
