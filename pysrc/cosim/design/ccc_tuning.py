@@ -36,7 +36,10 @@ from scipy.optimize import minimize
 from cosim.design.ccc import (FEEDRATE_M_PER_MIN, GAIN_SETS, HORIZON_S, PLANT,
                               PLANT_UNCERTAINTY, CCCGains, ModelMetrics, XYPlant,
                               kharitonov_analysis, linear_contour_error, model_metrics)
-from cosim.design.kharitonov import PAPER_NAMES
+from cosim.design.ccc import alpha_bounds
+from cosim.design.kharitonov import (EQ12_DEGREE, PAPER_NAMES, PRINTED_BOUND_INDICES,
+                                     PRINTED_EQ14, printed_eq14_deviations,
+                                     printed_eq14_polynomials, theorem_bounds)
 from cosim.report import Row, number_or_diverges, verdict
 
 #: x^L, x^U of eq. 18 (the paper states none): every gain set of the paper lies inside
@@ -57,6 +60,9 @@ CONSTRAINT_TOLERANCE = 1e-9
 #: SLSQP weighs constraint violations in their own units: bring g1..g4 (1/s; the slow integral
 #: poles sit near -1e-3 1/s) and g5, g6 (%) to order one
 CONSTRAINT_SCALE = np.array([1e3, 1e3, 1e3, 1e3, 1e2, 1e2])
+#: our optimum reproduces Table 3's when every one of its nine gains is within this fraction
+#: of the printed one: an optimum is a point, judged as a whole, not gain by gain
+OPTIMUM_GAIN_AGREEMENT = 0.1
 
 #: Table 4 of the paper (initial = uncoupled, optimal = its SQP result)
 PAPER_TABLE4 = {
@@ -214,6 +220,90 @@ def objective_value(gains: CCCGains, initial: Optional[CCCGains] = None,
 
 # --- report rows --------------------------------------------------------------------------
 
+def optimum_rows(gains: CCCGains) -> list[Row]:
+    """Our SQP optimum against Table 3's, judged as a whole (one row), then gain by gain as
+    parts of that judgement."""
+    ours, paper = gains.design_vector(), GAIN_SETS["paper_optimal"].design_vector()
+    ratios = ours / paper
+    close = np.abs(ratios - 1.0) <= OPTIMUM_GAIN_AGREEMENT
+    rule = f"all 9 gains within {100 * OPTIMUM_GAIN_AGREEMENT:g} % of Table 3"
+    whole = (f"matches ({rule})" if close.all() else
+             f"differs (rule: {rule}; {int(close.sum())} {'is' if close.sum() == 1 else 'are'}, the others "
+             f"{np.min(ratios[~close]):.2g}x to {np.max(ratios[~close]):.3g}x)")
+    rows = [Row(metric="ccc.sqp.optimum.gains_within_10pct", unit="", paper=len(paper),
+                ours=int(close.sum()), verdict=whole,
+                note="how many of our SQP optimum's nine gains lie within 10 % of Table 3's "
+                     "optimal tuning; a different optimum that shares a gain by chance does not "
+                     "reproduce it")]
+    part = "matches as part of the optimum" if close.all() else "differs as part of the optimum"
+    for name, value, printed, ratio in zip(CCCGains.DESIGN_VARIABLES, ours, paper, ratios):
+        unit = {"p": "V/mm", "i": "V/(mm s)", "d": "V s/mm"}[name[1]]
+        rows.append(Row(metric=f"ccc.sqp.gain.{name}", unit=unit, paper=float(printed),
+                        ours=float(value),
+                        verdict=f"{part} (row ccc.sqp.optimum.gains_within_10pct); alone "
+                                f"{ratio:.3g} x Table 3",
+                        note="Table 3 optimal tuning (paper unit: V/V)"))
+    return rows
+
+
+def _bounds_text(bounds, powers=(9, 8, 7, 0)) -> str:
+    """Bounds at the powers eq. 14 shows, as it writes them: alpha_9+, alpha_8+, ..., alpha_0-."""
+    signs = [f"alpha_{power}{'+' if bounds[power] else '-'}" for power in powers]
+    return ", ".join(signs[:-1]) + ", ..., " + signs[-1]
+
+
+def eq14_rows(sets: dict[str, CCCGains], plant: XYPlant = PLANT) -> list[Row]:
+    """Eq. 14's four polynomials as printed against the theorem's, its footnote's index range,
+    and whether the printed polynomials would change the verdict of any gain set."""
+    theorem = theorem_bounds()
+    deviations = printed_eq14_deviations()
+    rows = []
+    for name, printed in PRINTED_EQ14.items():
+        off = deviations[name]
+        rows.append(Row(
+            metric=f"ccc.kharitonov.eq14.{name}", unit="", paper=_bounds_text(printed),
+            ours=_bounds_text(theorem[name]),
+            verdict=("paper inconsistent: " + ", ".join(f"alpha_{k}" for k in off)
+                     + " takes the other bound than Kharitonov's polynomial") if off
+            else "matches (the same bounds)",
+            note="bounds at the powers eq. 14 shows (+ the coefficient's maximum over the box, "
+                 "- its minimum); ours: the theorem's polynomial of the same name, whose bounds "
+                 "repeat with period 4 in the power (Ackermann et al. ch. 4), so alpha_0 always "
+                 "shares alpha_8's bound and alpha_7 alpha_3's; the analysis here uses the "
+                 "theorem's",
+            status="paper_inconsistent" if off else ""))
+    gains = sets["paper_optimal"]
+    lower, upper = alpha_bounds(gains, plant)
+    used = sorted({power for printed in PRINTED_EQ14.values() for power in printed
+                   if power < EQ12_DEGREE})
+    missing = [power for power in used if power not in PRINTED_BOUND_INDICES]
+    rows.append(Row(
+        metric="ccc.kharitonov.eq14.index_range", unit="",
+        paper=f"alpha_i^+, alpha_i^- for i = {PRINTED_BOUND_INDICES[0]} ~ {PRINTED_BOUND_INDICES[-1]}",
+        ours=f"i = 0 ~ 9 used; alpha_0 in [{lower[0]:.4g}, {upper[0]:.4g}] (paper optimum)",
+        verdict=("paper inconsistent: the polynomials use " + ", ".join(f"alpha_{k}" for k in missing)
+                 + "^+/- the footnote does not define") if missing else "matches (the same range)",
+        note="eq. 14's footnote defines the bounds for i = 1 ~ 9, but every polynomial ends in "
+             "alpha_0^+ or alpha_0^-, and alpha_0 = a_0 e_0 - f_0 b_0 varies over the box of "
+             "eq. 13 as much as any coefficient",
+        status="paper_inconsistent" if missing else ""))
+    for name, gain_set in sets.items():
+        lower, upper = alpha_bounds(gain_set, plant)
+        lower, upper = np.append(lower, 1.0), np.append(upper, 1.0)
+        largest = {poly: float(np.max(np.roots(coefficients[::-1]).real))
+                   for poly, coefficients in printed_eq14_polynomials(lower, upper).items()}
+        word = "stable" if all(value < 0 for value in largest.values()) else "not stable"
+        theorem_word = "stable" if kharitonov_analysis(gain_set, plant).robustly_stable else "not stable"
+        rows.append(Row(
+            metric=f"ccc.kharitonov.eq14_as_printed.{name}", unit="", paper=None, ours=word,
+            verdict=("the same verdict as the theorem's polynomials" if word == theorem_word
+                     else f"another verdict than the theorem's ({theorem_word})"),
+            note="the four polynomials with eq. 14's printed bounds at alpha_9, alpha_8, alpha_7 "
+                 "and alpha_0 (the powers '...' hides as the theorem has them); largest real "
+                 "parts 1/s: " + ", ".join(f"{poly} {value:.3g}" for poly, value in largest.items())))
+    return rows
+
+
 def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -> list[Row]:
     """Rows of Tables 3-4 on the linear model for ``uncoupled``, ``trial``, ``paper_optimal``
     and ``ours`` (``tuning.gains``; ``tune()`` is run when ``tuning`` is None)."""
@@ -256,15 +346,10 @@ def design_rows(tuning: Optional[TuningResult] = None, plant: XYPlant = PLANT) -
         parts = ", ".join(f"{PAPER_NAMES[k]} {v:.3g}" for k, v in kh.max_real_part.items())
         rows.append(Row(metric=f"ccc.kharitonov.{name}", unit="", paper=paper, ours=word,
                         verdict="no paper value" if paper is None else
-                        ("matches" if paper == word else "differs"),
+                        ("matches (the same word)" if paper == word else "differs"),
                         note=f"largest real part 1/s: {parts}; nominal loop {m.max_real_part:.3g}"))
-    paper_gains = GAIN_SETS["paper_optimal"].design_vector()
-    for name, ours, paper in zip(CCCGains.DESIGN_VARIABLES, tuning.gains.design_vector(),
-                                 paper_gains):
-        unit = {"p": "V/mm", "i": "V/(mm s)", "d": "V s/mm"}[name[1]]
-        rows.append(Row(metric=f"ccc.sqp.gain.{name}", unit=unit, paper=float(paper),
-                        ours=float(ours), verdict="matches" if abs(ours - paper) <= 0.1 * abs(paper)
-                        else "differs", note="Table 3 optimal tuning (paper unit: V/V)"))
+    rows += eq14_rows(sets, plant)
+    rows += optimum_rows(tuning.gains)
     initial, optimal = PAPER_TABLE4["uncoupled"], PAPER_TABLE4["paper_optimal"]
     paper_f = (WEIGHTS[0] * optimal["max_contour_error"] / initial["max_contour_error"]
                + WEIGHTS[1] * (optimal["settling_x"] + optimal["settling_y"])

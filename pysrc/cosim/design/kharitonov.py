@@ -75,3 +75,42 @@ def kharitonov_test(lower, upper) -> KharitonovResult:
 
 #: the paper's names (bounds of alpha_9, alpha_8) for the degree-10 polynomial of eq. 14
 PAPER_NAMES = {"K2": "P++", "K1": "P--", "K4": "P+-", "K3": "P-+"}
+
+
+#: Eq. 14 as printed: which bound (1 upper, 0 lower) each polynomial takes at the powers it
+#: shows, alpha_9, alpha_8, alpha_7 and alpha_0 ("..." hides alpha_6 ... alpha_1).
+PRINTED_EQ14 = {"P++": {9: 1, 8: 1, 7: 0, 0: 0}, "P--": {9: 0, 8: 0, 7: 1, 0: 1},
+                "P+-": {9: 1, 8: 0, 7: 1, 0: 0}, "P-+": {9: 0, 8: 1, 7: 0, 0: 1}}
+#: the footnote of eq. 14: alpha_i^+ = max alpha_i(q), alpha_i^- = min alpha_i(q), i = 1 ~ 9
+PRINTED_BOUND_INDICES = tuple(range(1, 10))
+#: the degree of eq. 12's characteristic polynomial (its s^10 coefficient is 1)
+EQ12_DEGREE = 10
+
+
+def theorem_bounds(degree: int = EQ12_DEGREE) -> dict[str, np.ndarray]:
+    """The bound (1 upper, 0 lower) each Kharitonov polynomial takes at every power 0 ... degree,
+    by the paper's names: the theorem's polynomials built from symbolic bounds 0 and 1."""
+    polynomials = kharitonov_polynomials(np.zeros(degree + 1), np.ones(degree + 1))
+    return {PAPER_NAMES[name]: polynomial.astype(int) for name, polynomial in polynomials.items()}
+
+
+def printed_eq14_deviations() -> dict[str, list[int]]:
+    """The powers at which each polynomial of eq. 14 as printed takes the other bound than
+    the theorem's polynomial of the same name."""
+    theorem = theorem_bounds()
+    return {name: [power for power, bound in printed.items() if theorem[name][power] != bound]
+            for name, printed in PRINTED_EQ14.items()}
+
+
+def printed_eq14_polynomials(lower, upper) -> dict[str, np.ndarray]:
+    """Eq. 14 taken as printed, by the paper's names, ascending coefficients: the theorem's
+    polynomials with the printed bounds put in at alpha_9, alpha_8, alpha_7 and alpha_0 (the
+    powers "..." hides keep the theorem's bounds)."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    polynomials = {}
+    for name, pattern in theorem_bounds(lower.size - 1).items():
+        pattern = pattern.copy()
+        for power, bound in PRINTED_EQ14[name].items():
+            pattern[power] = bound
+        polynomials[name] = np.where(pattern == 1, upper, lower)
+    return polynomials
