@@ -240,3 +240,107 @@ def test_case_b_as_printed_is_not_what_the_text_says(report):
     assert "n_x -7.0 %" in row["ours"] and "n_y -7.0 %" in row["ours"] and "m_y +0.0 %" in row["ours"]
     for name in ("paper_optimal", "ours"):
         assert isinstance(ours(rows, f"ccc.circle.max_contour_error.{name}.case_B_as_text"), float)
+
+
+def test_cases_a_and_b_are_judged_on_the_continuous_loop(report):
+    _, order, rows, _ = report
+    for name in ("paper_optimal", "ours"):
+        for case in ("case_A", "case_B", "case_B_as_text"):
+            model_row = rows[f"ccc.circle.max_contour_error.{name}.{case}.model"]
+            cosim_row = rows[f"ccc.circle.max_contour_error.{name}.{case}"]
+            assert model_row["status"] in ("reproduced", "differs")
+            assert cosim_row["status"] == "not_comparable"
+            assert order.index(cosim_row["metric"]) == order.index(model_row["metric"]) + 1
+        identified = ours(rows, f"ccc.circle.max_contour_error.{name}.model")
+        case_a = ours(rows, f"ccc.circle.max_contour_error.{name}.case_A.model")
+        # the verdict follows its stated rule: within 10 % is the same accuracy
+        assert (rows[f"ccc.circle.max_contour_error.{name}.case_A.model"]["status"] == "reproduced") == (
+            abs(case_a / identified - 1) <= ccc.SAME_ACCURACY)
+        case_b = ours(rows, f"ccc.circle.max_contour_error.{name}.case_B.model")
+        grows_and_below = (case_b > (1 + ccc.SAME_ACCURACY) * identified
+                           and case_b < ours(rows, "ccc.circle.max_contour_error.uncoupled.model"))
+        assert (rows[f"ccc.circle.max_contour_error.{name}.case_B.model"]["status"] == "reproduced") == \
+            grows_and_below
+
+
+def test_case_a_on_the_continuous_loop_independently():
+    """The model circle of case A against an independent ODE integration of a quarter lap."""
+    from scipy.integrate import solve_ivp
+
+    from cosim.design import contour_paths
+    from cosim.loops.contour import PLANT_CASES
+    plant = ccc.xy_plant(PLANT_CASES["case_A"])
+    assert (plant.m_x, plant.n_x, plant.m_y, plant.n_y) == (651.9, 570.5, 497.1, 454.1)
+    gains = GAIN_SETS["paper_optimal"]
+    segments = contour_paths.polygon_segments()[:64]
+    run = contour_paths.run_path(gains, segments, plant)
+    state, t0 = np.zeros(14), 0.0
+    for index, segment in enumerate(segments):
+        A = contour_paths.loop_matrix(gains, segment.theta, plant)
+        state[10:12] = segment.start
+        state[12:14] = segment.speed * np.cos(segment.theta), segment.speed * np.sin(segment.theta)
+        # the last segment only to the run's last sample, which lies inside it
+        end = run.time[-1] if index == len(segments) - 1 else t0 + segment.duration
+        state = solve_ivp(lambda t, z: A @ z, (t0, end), state, method="Radau",
+                          rtol=1e-10, atol=1e-13).y[:, -1]
+        t0 = end
+    assert run.xp[-1] == pytest.approx(state[0], abs=1e-8) and run.yp[-1] == pytest.approx(state[2], abs=1e-8)
+
+
+def test_the_7kg_table_from_the_printed_axes(report):
+    import control as ct
+    _, _, rows, _ = report
+    row = rows["ccc.mass_7kg.parameter_changes"]
+    assert row["status"] == "reproduced"
+    # independent: the printed numbers against Table 2
+    for printed, identified in ((669.4, 701.0), (574.9, 613.4), (506.3, 534.5), (454.3, 488.3)):
+        assert 4.5 <= round(100 * (1 - printed / identified), 1) <= 7.0
+    plant = model.XYPlant(n_x=574.9, m_x=669.4, n_y=454.3, m_y=506.3)
+    speed, theta = 50.0, np.radians(45.0)
+    t = np.arange(0, 0.2 + 1e-12, 1e-4)
+    for name in ("uncoupled", "trial", "paper_optimal"):
+        # independent of the doubling in linear_contour_error: python-control's simulation of eq. 11
+        system = model.eq11_system(GAIN_SETS[name], 45.0, plant)
+        commands = np.vstack([speed * np.cos(theta) * t, speed * np.sin(theta) * t])
+        response = ct.forced_response(system, T=t, U=commands)
+        e_x, e_y = commands - np.asarray(response.outputs)
+        eps = -e_x * np.sin(theta) + e_y * np.cos(theta)
+        metric = f"ccc.mass_7kg.linear45.max_contour_error.{name}.model"
+        assert ours(rows, metric) == pytest.approx(np.max(np.abs(eps)), rel=1e-6)
+        for key in ("linear45", "circle"):
+            value = ours(rows, f"ccc.mass_7kg.{key}.max_contour_error.{name}.model")
+            base = ours(rows, f"ccc.{key}.max_contour_error.{name}.model")
+            close = abs(value / base - 1) <= ccc.SAME_ACCURACY
+            assert (rows[f"ccc.mass_7kg.{key}.max_contour_error.{name}.model"]["status"]
+                    == "reproduced") == close
+
+
+def test_eq14_as_printed_against_the_theorem(report):
+    from cosim.design import kharitonov
+    _, _, rows, _ = report
+    # the theorem written out for a degree-10 polynomial, q_0 ... q_10 (Ackermann et al. ch. 4):
+    # K1 -, -, +, +; K2 +, +, -, -; K3 +, -, -, +; K4 -, +, +, - repeating
+    written = {"P--": "--++--++--+", "P++": "++--++--++-", "P-+": "+--++--++--", "P+-": "-++--++--++"}
+    for name, signs in written.items():
+        assert "".join("+" if b else "-" for b in kharitonov.theorem_bounds()[name]) == signs
+    for name, printed in kharitonov.PRINTED_EQ14.items():
+        differs = [power for power, bound in printed.items() if (written[name][power] == "+") != bound]
+        assert kharitonov.printed_eq14_deviations()[name] == differs
+        assert rows[f"ccc.kharitonov.eq14.{name}"]["status"] == "paper_inconsistent"
+    assert kharitonov.printed_eq14_deviations() == {"P++": [0], "P--": [0], "P+-": [7], "P-+": [7]}
+    assert rows["ccc.kharitonov.eq14.index_range"]["status"] == "paper_inconsistent"
+    for name in SETS:
+        assert rows[f"ccc.kharitonov.eq14_as_printed.{name}"]["ours"] in ("stable", "not stable")
+
+
+def test_the_sqp_optimum_is_judged_as_a_whole(report):
+    _, _, rows, _ = report
+    names = ("Kpx", "Kdx", "Kix", "Kpy", "Kdy", "Kiy", "Kpc", "Kdc", "Kic")
+    within = sum(abs(ours(rows, f"ccc.sqp.gain.{n}") / rows[f"ccc.sqp.gain.{n}"]["paper"] - 1) <= 0.1
+                 for n in names)
+    whole = rows["ccc.sqp.optimum.gains_within_10pct"]
+    assert whole["ours"] == within and whole["paper"] == 9
+    status = "reproduced" if within == 9 else "differs"
+    assert whole["status"] == status
+    # no single gain of another optimum reproduces Table 3
+    assert all(rows[f"ccc.sqp.gain.{n}"]["status"] == status for n in names)

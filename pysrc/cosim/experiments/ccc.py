@@ -57,6 +57,14 @@ PAPER_CIRCLE_EXPERIMENT_UM = {"uncoupled": 17.0, "trial": 8.0, "paper_optimal": 
 #: case B as the text describes it ("the X and Y parameters changed in different directions"),
 #: which its printed numbers are not: x +7 %, y -7 %
 CASE_B_AS_TEXT = ({"m": 701.0 * 1.07, "n": 613.4 * 1.07}, {"m": 534.5 * 0.93, "n": 488.3 * 0.93})
+#: section 7.2: the axes identified again with 7 kg added to the table, x then y
+MASS_7KG_AXES = ({"m": 669.4, "n": 574.9}, {"m": 506.3, "n": 454.3})
+#: the range of parameter changes the text gives for the 7 kg table (%)
+MASS_7KG_PRINTED_CHANGE_PCT = (4.5, 7.0)
+#: "the same accuracy" (case A) and "almost the same" (the 7 kg table) read as within 10 %
+SAME_ACCURACY = 0.1
+#: the centre of the 1024-gon (mm): ContourReference's path 1 starts at (0, 0) around (0, R)
+CIRCLE_CENTRE_MM = (0.0, 50.0)
 #: sets that demonstrate instability (cheap: a short line run each): a huge coupling
 #: derivative gain, stable as a continuous loop but not sampled at 1 ms, and a negative
 #: coupling gain, unstable either way
@@ -230,8 +238,19 @@ def model_circle(gains: CCCGains, plant: XYPlant = PLANT) -> tuple[contour_paths
     """The continuous loop on the 1024-gon (eq. 8 on each chord): the run and the max |radial
     error| (um) after the start transient."""
     run_ = contour_paths.run_path(gains, contour_paths.polygon_segments(), plant)
-    error = np.hypot(run_.xp, run_.yp - 50.0) - 50.0
-    return run_, 1e3 * peak(error[run_.time > CIRCLE_TRANSIENT_S])
+    return run_, 1e3 * peak(model_radial_error(run_)[run_.time > CIRCLE_TRANSIENT_S])
+
+
+def model_radial_error(run_: contour_paths.PathRun) -> np.ndarray:
+    """Distance of the table from the circle's centre minus R (mm), eq. 2, of a continuous run."""
+    x0, y0 = CIRCLE_CENTRE_MM
+    return np.hypot(run_.xp - x0, run_.yp - y0) - CIRCLE_CENTRE_MM[1]
+
+
+def xy_plant(axes: tuple[dict, dict]) -> XYPlant:
+    """The continuous model's plant of ServoAxis parameters ({"m", "n"} for x, then y)."""
+    x_axis, y_axis = axes
+    return XYPlant(n_x=x_axis["n"], m_x=x_axis["m"], n_y=y_axis["n"], m_y=y_axis["m"])
 
 
 def _circle_claim(name: str, value: float) -> tuple[object, str]:
@@ -243,12 +262,16 @@ def _circle_claim(name: str, value: float) -> tuple[object, str]:
     return paper, paper_verdict(paper, value)
 
 
-def _circle_rows(sets, out_dir, circles) -> list[Row]:
+def _circle_rows(sets, out_dir, model_circles) -> list[Row]:
+    """The 1024-gon on the identified axes, continuous (judged) and 1 ms, eq. 9 beside eq. 8,
+    the reductions, cases A and B and the 7 kg table. Fills ``model_circles`` with the
+    continuous runs, by (gain set, axes)."""
     rows = []
-    peaks, model_peaks = {}, {}
+    peaks, model_peaks, times = {}, {}, {}
     for name, gains in sets.items():
-        circles[name, "identified"], peaks[name] = _circle(name, gains, "identified", out_dir)
-        circles[name, "model"], model_peaks[name] = model_circle(gains)
+        result, peaks[name] = _circle(name, gains, "identified", out_dir)
+        times[name] = result.time
+        model_circles[name, "identified"], model_peaks[name] = model_circle(gains)
         paper, model_verdict = _circle_claim(name, model_peaks[name])
         experiment = PAPER_CIRCLE_EXPERIMENT_UM.get(name)
         source = ("paper value: simulation, below 1 um (Fig. 6)" if name in ("paper_optimal", "ours")
@@ -270,9 +293,9 @@ def _circle_rows(sets, out_dir, circles) -> list[Row]:
     for name, gains in sets.items():
         if name == "uncoupled":
             continue  # no CCC: the law does not matter
-        circles[name, "eq9"], value = _circle(name, gains, "identified", out_dir, path="circle")
+        _, value = _circle(name, gains, "identified", out_dir, path="circle")
         on_polygon = 1e3 * peak(radial_error(_polygon_with_eq9(name, gains))[
-            circles[name, "identified"].time > CIRCLE_TRANSIENT_S])
+            times[name] > CIRCLE_TRANSIENT_S])
         law = "eq. 9's gains C_x = sin - e_x/2R, C_y = cos + e_y/2R and eps of eq. 5"
         rows += [
             Row(f"ccc.circle_eq9.max_contour_error.{name}", "um", None, number_or_diverges(value),
@@ -309,12 +332,14 @@ def _circle_rows(sets, out_dir, circles) -> list[Row]:
             rows.append(Row("ccc.circle.reduction.ours", "%", None,
                             number_or_diverges(model_reduction), "no paper value",
                             f"continuous loop (1 ms FMU loop: {reduction:.3g} %)"))
-    rows += _robustness_rows(sets, peaks, circles)
+    rows += _robustness_rows(sets, peaks, model_peaks, model_circles)
+    rows += _mass_7kg_rows(sets, model_peaks)
     return rows
 
 
-def _robustness_rows(sets, peaks, circles) -> list[Row]:
-    """Cases A and B of section 6.2 (co-simulated), and case B as the text describes it."""
+def _robustness_rows(sets, peaks, model_peaks, model_circles) -> list[Row]:
+    """Cases A and B of section 6.2, and case B as the text describes it: judged on the
+    continuous loop (the paper's Fig. 7 is its model's), the 1 ms FMU loop beside."""
     printed = ", ".join(
         f"{name}_{axis} {100 * (case[name] / identified[name] - 1):+.1f} %"
         for axis, identified, case in zip("xy", PLANT_CASES["identified"], PLANT_CASES["case_B"])
@@ -325,26 +350,88 @@ def _robustness_rows(sets, peaks, circles) -> list[Row]:
                 "identified axes; case A lowers all four by 7 %; the runs labelled case_B use the "
                 "printed numbers, case_B_as_text x +7 % and y -7 %", "paper_inconsistent")]
     cases = {"case_A": "case_A", "case_B": "case_B", "case_B_as_text": CASE_B_AS_TEXT}
+    same = f"{100 * SAME_ACCURACY:g} %"
     for case, plant in cases.items():
-        x_axis, y_axis = PLANT_CASES[plant] if isinstance(plant, str) else plant
+        axes = PLANT_CASES[plant] if isinstance(plant, str) else plant
+        x_axis, y_axis = axes
+        where = (f"x: m {x_axis['m']:.4g}, n {x_axis['n']:.4g}; y: m {y_axis['m']:.4g}, "
+                 f"n {y_axis['n']:.4g}")
         for name in ("uncoupled", "paper_optimal", "ours"):
-            circles[name, case], peak_um = _circle(name, sets[name], plant)
-            if name == "uncoupled":
-                verdict, claim, status = "", "for comparison", "new"
-            elif case == "case_A":
-                same = abs(peak_um - peaks[name]) <= 0.1 * peaks[name]
-                verdict = "as paper (within 10 %)" if same else "differs (beyond 10 %)"
-                claim, status = "paper: same accuracy as with the identified axes", ""
-            else:
-                below = peak_um < peaks["uncoupled"]
-                verdict = "as paper" if below else "differs"
-                claim, status = "paper: an error appears, still below the uncoupled identified loop", ""
+            model_circles[name, case], model_um = model_circle(sets[name], xy_plant(axes))
+            _, cosim_um = _circle(name, sets[name], plant)
+            views = {"model": model_um, "cosim": cosim_um}
+            identified = {"model": model_peaks, "cosim": peaks}
+            judged = {}
+            for view, value in views.items():
+                base, uncoupled = identified[view][name], identified[view]["uncoupled"]
+                if name == "uncoupled":
+                    judged[view] = ""
+                elif case == "case_A":
+                    judged[view] = (f"as paper (within {same} of the identified axes' {base:.3g} um)"
+                                    if abs(value - base) <= SAME_ACCURACY * base else
+                                    f"differs (beyond {same} of the identified axes' {base:.3g} um)")
+                else:
+                    grows = value > (1 + SAME_ACCURACY) * base
+                    below = value < uncoupled
+                    parts = (f"{'grows' if grows else 'does not grow'} beyond {same} over the "
+                             f"identified axes' {base:.3g} um, {'stays' if below else 'is not'} "
+                             f"below the uncoupled loop's {uncoupled:.3g} um")
+                    judged[view] = f"{'as paper' if grows and below else 'differs'} ({parts})"
+            claim = None if name == "uncoupled" else (
+                "same accuracy as with the identified axes" if case == "case_A" else
+                "an error appears, still below the uncoupled identified loop")
+            rows += [
+                Row(f"ccc.circle.max_contour_error.{name}.{case}.model", "um", claim,
+                    number_or_diverges(model_um), judged["model"],
+                    f"continuous loop (the paper's model, judged); {where}; 1 ms FMU loop: "
+                    f"{cosim_um:.3g} um", "new" if claim is None else ""),
+                Row(f"ccc.circle.max_contour_error.{name}.{case}", "um", claim,
+                    number_or_diverges(cosim_um),
+                    "" if claim is None else
+                    "not comparable: the 1 ms sampled loop (the paper's model is continuous, row "
+                    f".model judges); alone it would read '{judged['cosim']}'",
+                    f"1 ms FMU loop; {where}; continuous: {model_um:.3g} um",
+                    "new" if claim is None else "not_comparable"),
+            ]
+    return rows
+
+
+def _mass_7kg_rows(sets, model_peaks) -> list[Row]:
+    """Section 7.2: the table with 7 kg added (axes identified again), on the continuous loop:
+    the 45 deg line and the circle against the identified axes', and the printed changes."""
+    changes = {f"{name}_{axis}": 100 * (loaded[name] / identified[name] - 1)
+               for axis, identified, loaded in zip("xy", PLANT_CASES["identified"], MASS_7KG_AXES)
+               for name in ("m", "n")}
+    low, high = MASS_7KG_PRINTED_CHANGE_PCT
+    inside = all(low <= abs(round(change, 1)) <= high for change in changes.values())
+    falling = all(change < 0 for change in changes.values())
+    rows = [Row("ccc.mass_7kg.parameter_changes", "%", f"{low:g} % ~ {high:g} %, x and y alike",
+                ", ".join(f"{key} {value:+.1f} %" for key, value in changes.items()),
+                "holds (every change within the printed range, all four lower)" if inside and falling
+                else "differs (a change outside the printed range or of another sign)",
+                "m_x 669.4, n_x 574.9, m_y 506.3, n_y 454.3 (section 7.2) against Table 2")]
+    plant = xy_plant(MASS_7KG_AXES)
+    same = f"{100 * SAME_ACCURACY:g} %"
+    claim = "almost the same as without the added mass"
+    source = ("the paper's claim is of its experiment (Figs. 11, 12), this the continuous "
+              "model's prediction of it")
+    for name in ("uncoupled", "trial", "paper_optimal"):
+        gains = sets[name]
+        line = model.model_metrics(gains, plant).max_contour_error_mm
+        line_base = model.model_metrics(gains).max_contour_error_mm
+        _, circle = model_circle(gains, plant)
+        for key, unit, value, base in (("linear45", "mm", line, line_base),
+                                       ("circle", "um", circle, model_peaks[name])):
+            close = abs(value - base) <= SAME_ACCURACY * base
             rows.append(Row(
-                f"ccc.circle.max_contour_error.{name}.{case}", "um",
-                None if name == "uncoupled" else claim.removeprefix("paper: "),
-                number_or_diverges(peak_um), verdict,
-                f"1 ms FMU loop; x: m {x_axis['m']:.4g}, n {x_axis['n']:.4g}; y: m {y_axis['m']:.4g}, "
-                f"n {y_axis['n']:.4g}; identified {peaks[name]:.3g} um", status))
+                f"ccc.mass_7kg.{key}.max_contour_error.{name}.model", unit, claim,
+                number_or_diverges(value),
+                f"{'as paper' if close else 'differs'} ({100 * (value / base - 1):+.1f} % from "
+                f"the identified axes' {base:.3g} {unit}; rule: within {same})",
+                f"continuous loop with the 7 kg axes; "
+                + ("45 deg line at 3 m/min (eq. 1)" if key == "linear45"
+                   else "1024-gon, R = 50 mm, 3 m/min, eq. 8 on each chord")
+                + f"; {source}"))
     return rows
 
 
@@ -446,16 +533,17 @@ POLYGON_CAPTION = (
 
 
 def _circle_figure(path: Path, circles: dict, keys: list[tuple[str, str]], title: str) -> None:
-    """Radial error (um) around the circle on polar axes, zero on the dashed ring."""
+    """Radial error (um) of continuous runs around the circle on polar axes, zero on the dashed
+    ring. circles: (gain set, axes) -> PathRun."""
     fig = plt.figure(figsize=(7, 7.6))
     axis = fig.add_axes([0.1, 0.2, 0.8, 0.65], projection="polar")
     limit = 0.0
     styles = {"identified": "-", "case_A": "--", "case_B": ":"}
     for name, plant in keys:
-        result = circles[name, plant]
-        keep = result.time > CIRCLE_TRANSIENT_S
-        angle = np.arctan2(result["y.p"] - result["ref.yc0"], result["x.p"] - result["ref.xc0"])
-        error = 1e3 * radial_error(result)[keep]
+        run_ = circles[name, plant]
+        keep = run_.time > CIRCLE_TRANSIENT_S
+        angle = np.arctan2(run_.yp - CIRCLE_CENTRE_MM[1], run_.xp - CIRCLE_CENTRE_MM[0])
+        error = 1e3 * model_radial_error(run_)[keep]
         limit = max(limit, float(np.max(np.abs(error))))
         label = name if plant == "identified" else f"{name}, {plant}"
         axis.plot(angle[keep], error, styles[plant], color=SET_COLOURS[name], lw=1.0, label=label)
@@ -565,20 +653,20 @@ def run(out_dir: Path, *, tuning: TuningResult | None = None) -> tuple[list[Row]
     rows: list[Row] = []
     for row in design_rows(tuning):
         rows += [row, *after.get(row.metric, [])]
-    circles: dict = {}
+    model_circles: dict = {}
     corners: dict = {}
-    rows += _circle_rows(sets, out_dir, circles)
+    rows += _circle_rows(sets, out_dir, model_circles)
     rows += _corner_rows(sets, out_dir, corners)
     rows += _demo_rows(out_dir)
 
     figures = {
         "fig6_circle_contour_error.png": lambda p: _circle_figure(
-            p, circles, [(name, "identified") for name in sets],
-            "Circle R = 50 mm as a 1024-gon (Fig. 6), identified axes"),
+            p, model_circles, [(name, "identified") for name in sets],
+            "Circle R = 50 mm as a 1024-gon (Fig. 6), identified axes, continuous loop"),
         "fig7_circle_robustness.png": lambda p: _circle_figure(
-            p, circles, [(name, plant) for name in ("paper_optimal", "ours")
-                         for plant in ("identified", "case_A", "case_B")],
-            "Robustness cases A and B (Fig. 7)"),
+            p, model_circles, [(name, plant) for name in ("paper_optimal", "ours")
+                               for plant in ("identified", "case_A", "case_B")],
+            "Robustness cases A and B (Fig. 7), continuous loop"),
         "fig9_corner.png": lambda p: _corner_figure(p, corners, sets),
         "step_responses.png": lambda p: _step_figure(p, sets, responses),
         "linear45_contour_error.png": lambda p: _line_figure(p, curves),
@@ -617,6 +705,12 @@ def _text(sets: dict, tuning: TuningResult, rows: list[Row], fine: dict) -> str:
     corner_cuts = [100 * (1 - value[f"ccc.corner.max_contour_error.{n}"]
                           / value[f"ccc.corner.max_contour_error.{n}.model"]) for n in sets]
     corner_low, corner_high = min(corner_cuts), max(corner_cuts)
+    case_b_growth = {n: 100 * (value[f"{circle}.{n}.case_B.model"] / value[f"{circle}.{n}.model"] - 1)
+                     for n in ("paper_optimal", "ours")}
+    shown = [growth > 100 * SAME_ACCURACY for growth in case_b_growth.values()]
+    case_b_words = ("so the model shows the error the paper reports" if all(shown) else
+                    "so the model does not show the error the paper reports" if not any(shown)
+                    else "so the model shows it for one set only")
     return f"""
 Paper 002 (Bae, Chung): cross-coupled contour control (CCC) of an x-y table whose axes are
 G_m(s) = n/(s + m) (Table 2), tuned by SQP (eq. 18). Gain sets: `uncoupled` (Table 3 initial),
@@ -694,10 +788,44 @@ What the numbers say:
   {v(circle + ".paper_optimal.model")} / {v(circle + ".paper_optimal")} um, ours
   {v(circle + ".ours.model")} / {v(circle + ".ours")} um. The paper's reductions (88 %, 75 %) are
   its experiment (Fig. 8); its simulation gives above 94 % for the optimum, ours
-  {v("ccc.circle.reduction.paper_optimal")} %. With the axes of case A / case B (1 ms loop): paper
-  optimum {v(circle + ".paper_optimal.case_A")} / {v(circle + ".paper_optimal.case_B")} um, ours
-  {v(circle + ".ours.case_A")} / {v(circle + ".ours.case_B")} um, uncoupled
-  {v(circle + ".uncoupled.case_A")} / {v(circle + ".uncoupled.case_B")} um.
+  {v("ccc.circle.reduction.paper_optimal")} %.
+- The continuous model ranks the trial gains above the paper's optimum, on the circle
+  ({v(circle + ".trial.model")} against {v(circle + ".paper_optimal.model")} um) and at the corner
+  ({v("ccc.corner.max_contour_error.trial.model")} against
+  {v("ccc.corner.max_contour_error.paper_optimal.model")} um): the reverse of the paper's
+  experimental ranking (circle: trial 8 um, optimum 2 um, Fig. 8; corner: the trial set overshoots
+  excessively, the optimum neither overshoots nor errs much, Fig. 9). Only the trial set's larger
+  overshoot past the corner is as the paper says.
+- Cases A and B (section 6.2, judged on the continuous loop like Fig. 7, which is the paper's
+  simulation), continuous / 1 ms: paper optimum {v(circle + ".paper_optimal.case_A.model")} /
+  {v(circle + ".paper_optimal.case_A")} um with case A, {v(circle + ".paper_optimal.case_B.model")} /
+  {v(circle + ".paper_optimal.case_B")} um with case B (identified axes
+  {v(circle + ".paper_optimal.model")} um); ours {v(circle + ".ours.case_A.model")} and
+  {v(circle + ".ours.case_B.model")} um (identified {v(circle + ".ours.model")}); uncoupled
+  {v(circle + ".uncoupled.case_A.model")} and {v(circle + ".uncoupled.case_B.model")} um. Case A
+  keeps the accuracy, as the paper says. The paper's "an error appears" with case B is read as
+  more than the {100 * SAME_ACCURACY:g} % within which case A counts as the same: case B raises
+  the error by {case_b_growth["paper_optimal"]:.1f} % (paper optimum) and
+  {case_b_growth["ours"]:.1f} % (ours), {case_b_words}; both stay below the uncoupled loop's
+  {v(circle + ".uncoupled.model")} um on the identified axes, as the paper says.
+- The table with 7 kg added (section 7.2, an experiment; the continuous model's prediction,
+  rows `ccc.mass_7kg.*`): the printed axes change by
+  {value["ccc.mass_7kg.parameter_changes"]}. The circle's error becomes
+  {v("ccc.mass_7kg.circle.max_contour_error.uncoupled.model")} um uncoupled,
+  {v("ccc.mass_7kg.circle.max_contour_error.trial.model")} um with the trial gains and
+  {v("ccc.mass_7kg.circle.max_contour_error.paper_optimal.model")} um at the paper's optimum
+  (identified axes {v(circle + ".uncoupled.model")}, {v(circle + ".trial.model")} and
+  {v(circle + ".paper_optimal.model")} um); "almost the same" is read as within
+  {100 * SAME_ACCURACY:g} %.
+- Our SQP optimum is another point than Table 3's: {value["ccc.sqp.optimum.gains_within_10pct"]} of
+  its nine gains lies within 10 % of the printed one (`ccc.sqp.optimum.gains_within_10pct`), so
+  it is judged as a whole and every `ccc.sqp.gain.*` row differs as part of it.
+- Eq. 14 as printed is not Kharitonov's four polynomials: in P++ and P-- alpha_0 takes the other
+  bound than alpha_8 (powers 8 and 0 are congruent mod 4 and always share it), in P+- and P-+
+  alpha_7 the other bound than the theorem's, and its footnote defines the bounds for i = 1 ~ 9
+  only, while every polynomial ends in alpha_0 (`ccc.kharitonov.eq14.*`). The analysis uses the
+  theorem's polynomials; the printed ones happen to give the same verdict for every gain set
+  here (`ccc.kharitonov.eq14_as_printed.*`).
 - Corner (Fig. 9 is an experiment and prints no numbers; the verdicts test its ranking), largest
   distance from the path, continuous / 1 ms: uncoupled
   {v("ccc.corner.max_contour_error.uncoupled.model")} / {v("ccc.corner.max_contour_error.uncoupled")} um,
