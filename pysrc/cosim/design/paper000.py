@@ -158,10 +158,12 @@ def design_rows(params: dict, set_name: str | None = None) -> list[Row]:
     charpoly = characteristic_polynomial(G)
     # a4 = det(Phi_p) = exp(trace(A) T) is 1 for every undamped plant: not compared
     for i in range(1, 4):
-        ours, paper = float(charpoly[i]), float(PRINTED_CHARPOLY[i])
+        # the printed matrix holds 4 decimals: its coefficients carry no more
+        ours, paper = float(charpoly[i]), round(float(PRINTED_CHARPOLY[i]), 4)
         rows.append(Row(f"{rc}plant.charpoly.a{i}", "", paper, ours,
                         "matches (to the printed digits)" if abs(ours - paper) <= 0.5e-4 + 1e-12
-                        else "paper inconsistent with these parameters",
+                        else "paper inconsistent with these parameters (beyond the printed "
+                             "digits, +/- 0.5e-4)",
                         f"coefficient of z^{4 - i} in det(zI - Phi_p), ZOH at T = 1 ms "
                         "(eq. 22 is a companion form; a4 = det Phi_p = exp(trace(A) T) = 1 for "
                         "any undamped plant, so it is not compared)"))

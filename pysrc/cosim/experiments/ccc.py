@@ -478,7 +478,7 @@ def _corner_rows(sets, out_dir, corners) -> list[Row]:
                     verdict, paper = "no paper value", None
                 else:
                     paper = claim[0]
-                    verdict = "as paper" if claim[1] else "differs"
+                    verdict = f"as paper ({paper})" if claim[1] else f"differs (not {paper})"
                 rows.append(Row(
                     f"ccc.corner.{key}.{name}{suffix}", "um", paper, number_or_diverges(values[name]),
                     verdict, f"{label}; {notes[key]}; Fig. 9 is the paper's experiment and prints "
