@@ -157,11 +157,14 @@ def _rebuilt(record: Path, key: str, target: Path, inputs: list[Path], platforms
 
 
 def _native_platforms(fmi3: bool = False) -> tuple[str, ...]:
-    """linux64, and win64 where Debian's mingw-w64 cross compiler is installed (FMI 3.0 names)."""
-    from fmi_export import native
+    """linux64, and each platform whose cross compiler is installed (win64: Debian's mingw-w64,
+    aarch64-linux: gcc-aarch64-linux-gnu); with fmi3, their FMI 3.0 platform tuples."""
+    from fmi_export import fmi3 as fmi3_archives, native
 
-    names = ("x86_64-linux", "x86_64-windows") if fmi3 else ("linux64", "win64")
-    return names if native.windows_compiler() else names[:1]
+    platforms = ("linux64", *(platform for platform in native.CROSS_COMPILERS if native.cross_compiler(platform)))
+    if not fmi3:
+        return platforms
+    return tuple(next(t for t, p in fmi3_archives.PLATFORMS.items() if p == platform) for platform in platforms)
 
 
 def build_native(force: bool = False) -> list[Path]:
@@ -169,9 +172,9 @@ def build_native(force: bool = False) -> list[Path]:
     from fmi_export import native
 
     platforms = _native_platforms()
-    if len(platforms) == 1:
-        print(f"build.py: no {native.WINDOWS_COMPILER}: the native FMUs get linux64 binaries only "
-              "(apt-get install mingw-w64 for win64)")
+    for platform, (compiler, _, package) in native.CROSS_COMPILERS.items():
+        if platform not in platforms:
+            print(f"build.py: no {compiler}: the native FMUs get no {platform} binaries (apt-get install {package})")
     layer = sorted((ROOT / "fmi_export").glob("*"))
     fmus = []
     for script in model_scripts():

@@ -5,8 +5,8 @@ in FMI 3.0 form (the same names, value references, units, ranges, start values, 
 variabilities, descriptions and dependencies, plus the independent variable ``time`` FMI 3.0
 requires), under an instantiation token of its own; its sources are the FMI 2.0 archive's with the
 FMI 3.0 front (fmi3_layer.c and the FMI 3.0 headers) in place of the FMI 2.0 one, listed in
-``sources/buildDescription.xml``; its binaries are x86_64-linux and, with mingw-w64,
-x86_64-windows. The variable table model_info.h is generated from the FMI 2.0 description
+``sources/buildDescription.xml``; its binaries are x86_64-linux and, where their cross compilers
+are installed, x86_64-windows (mingw-w64) and aarch64-linux (gcc-aarch64-linux-gnu). The variable table model_info.h is generated from the FMI 2.0 description
 (:func:`fmi_export.variable_table_header`) with the token as its GUID and ``time`` added.
 """
 from __future__ import annotations
@@ -24,8 +24,8 @@ FMI3_FRONT = Path(__file__).parent / "fmi3_layer.c"
 #: what of an FMI 2.0 native archive's sources/ belongs to its FMI 2.0 front (the rest is the model
 #: and the shared layer)
 FMI2_FRONT = ("fmi2_layer.c", "model_info.h", *native.FMI2_HEADERS)
-#: FMI 3.0 platform names and those of native.compile_binary
-PLATFORMS = {"x86_64-linux": "linux64", "x86_64-windows": "win64"}
+#: FMI 3.0 platform tuples and the platforms of native.compile_binary
+PLATFORMS = {"x86_64-linux": "linux64", "x86_64-windows": "win64", "aarch64-linux": "aarch64-linux"}
 _TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 _TYPE_ATTRIBUTES = ("declaredType", "quantity", "unit", "displayUnit", "relativeQuantity", "min", "max", "nominal",
                     "unbounded", "start", "reinit")

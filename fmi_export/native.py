@@ -5,7 +5,8 @@ names, value references, units, ranges, start values, output dependencies) with
 ``needsExecutionTool="false"``, a GUID of its own and its C sources listed, the sources under
 ``sources/`` (the layer, the model, the numerics it includes, the generated model_info.h and the
 FMI 2.0 headers) so any tool can compile it for its own platform, and binaries for linux64 (the
-system's gcc) and win64 (Debian's mingw-w64 cross compiler, where installed).
+system's gcc), win64 (Debian's mingw-w64 cross compiler) and aarch64-linux (Debian's
+gcc-aarch64-linux-gnu), each cross compiler where installed.
 """
 from __future__ import annotations
 
@@ -23,8 +24,14 @@ from pathlib import Path
 from . import LAYER_SOURCES, fmi2_headers, variable_initialiser, variable_table_header
 
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-WINDOWS_COMPILER = "x86_64-w64-mingw32-gcc"
-PLATFORMS = {"linux64": ".so", "win64": ".dll"}
+#: binaries/ folder of an FMI 2.0 archive -> the library's extension. FMI 2.0.4 (section 2.3)
+#: standardises linux64 and win64 for x86-64 only and names every other platform by its FMI 3.0
+#: platform tuple: a Linux aarch64 binary goes to binaries/aarch64-linux/.
+PLATFORMS = {"linux64": ".so", "win64": ".dll", "aarch64-linux": ".so"}
+#: the platforms a cross compiler builds: (its command, the environment variable naming another
+#: one, the Debian package that installs it)
+CROSS_COMPILERS = {"win64": ("x86_64-w64-mingw32-gcc", "CC_WIN64", "mingw-w64"),
+                   "aarch64-linux": ("aarch64-linux-gnu-gcc", "CC_AARCH64", "gcc-aarch64-linux-gnu")}
 _WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-pedantic"]
 
 
@@ -69,25 +76,30 @@ def _guid(python_description: bytes, sources: dict[str, bytes]) -> str:
     return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
 
 
-def windows_compiler() -> str | None:
-    """The mingw-w64 cross compiler, if installed."""
-    return shutil.which(os.environ.get("CC_WIN64", WINDOWS_COMPILER))
+def cross_compiler(platform: str) -> str | None:
+    """The cross compiler of ``platform`` (a key of CROSS_COMPILERS), if installed."""
+    command, variable, _ = CROSS_COMPILERS[platform]
+    return shutil.which(os.environ.get(variable, command))
 
 
 def compile_binary(platform: str, sources_dir: Path, identifier: str, output_dir: Path) -> Path:
-    """Compile the FMU's sources/ into binaries/<platform>/<identifier>.so or .dll."""
+    """Compile the FMU's sources/ into <identifier>.so or .dll for ``platform`` (a key of PLATFORMS)."""
     c_files = sorted(str(p) for p in sources_dir.glob("*.c"))
     output = output_dir / f"{identifier}{PLATFORMS[platform]}"
     if platform == "linux64":
-        command = [os.environ.get("CC", "gcc"), "-shared", "-fPIC", "-O2", "-fvisibility=hidden", *_WARNINGS,
-                   "-Werror", "-I", str(sources_dir), *c_files, "-o", str(output), "-lm"]
+        compiler = os.environ.get("CC", "gcc")
     else:
-        compiler = windows_compiler()
+        compiler = cross_compiler(platform)
         if compiler is None:
-            raise RuntimeError(f"no {WINDOWS_COMPILER} to build win64 binaries (apt-get install mingw-w64)")
+            command, _, package = CROSS_COMPILERS[platform]
+            raise RuntimeError(f"no {command} to build {platform} binaries (apt-get install {package})")
+    if platform == "win64":
         # __USE_MINGW_ANSI_STDIO: C99 printf formats (%zu) in the old msvcrt mingw links against
         command = [compiler, "-shared", "-O2", *_WARNINGS, "-Werror", "-D__USE_MINGW_ANSI_STDIO=1",
                    "-I", str(sources_dir), *c_files, "-o", str(output), "-static-libgcc", "-lm"]
+    else:
+        command = [compiler, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", *_WARNINGS,
+                   "-Werror", "-I", str(sources_dir), *c_files, "-o", str(output), "-lm"]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"compiling {identifier} for {platform} failed:\n{done.stderr}")
@@ -129,8 +141,10 @@ def write_archive(output: Path, description: bytes, sources: dict[str, bytes], i
         for name, content in sources.items():
             (sources_dir / name).parent.mkdir(parents=True, exist_ok=True)  # a loop's components have folders
             (sources_dir / name).write_bytes(content)
-        binaries = {folder: compile_binary(platform, sources_dir, identifier, Path(work))
-                    for folder, platform in platforms.items()}
+        binaries = {}
+        for folder, platform in platforms.items():  # a folder each: linux64 and aarch64-linux share a name
+            (Path(work) / "binaries" / folder).mkdir(parents=True)
+            binaries[folder] = compile_binary(platform, sources_dir, identifier, Path(work) / "binaries" / folder)
         output.parent.mkdir(parents=True, exist_ok=True)
         partial = output.with_suffix(".fmu.partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as target:

@@ -85,9 +85,11 @@ def test_each_fmi3_fmu_is_valid_and_declares_its_fmi2_twins_variables(fmu_dir, f
                      "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
                      "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
                      "hasEventMode": "false"}
-    # x86_64-windows wherever mingw-w64 is installed (CI installs it; the wine test runs each)
+    # x86_64-windows and aarch64-linux wherever their cross compilers are installed (CI installs
+    # them; the slow group runs each under wine and qemu-aarch64)
     windows = {f"binaries/x86_64-windows/{name}.dll"} if shutil.which("x86_64-w64-mingw32-gcc") else set()
-    assert {n for n in names if n.startswith("binaries/")} == {f"binaries/x86_64-linux/{name}.so", *windows}
+    arm = {f"binaries/aarch64-linux/{name}.so"} if shutil.which("aarch64-linux-gnu-gcc") else set()
+    assert {n for n in names if n.startswith("binaries/")} == {f"binaries/x86_64-linux/{name}.so", *windows, *arm}
     listed = [f.get("name") for f in build_description.iter("SourceFile")]
     assert "fmi3_layer.c" in listed and "layer_core.c" in listed and "fmi2_layer.c" not in listed
     assert all(f"sources/{f}" in names for f in listed) and "sources/fmi2Functions.h" not in names

@@ -67,9 +67,11 @@ def test_each_native_fmu_is_valid_and_declares_its_python_twins_variables(fmu_di
     assert [(u.variable.name, [d.name for d in u.dependencies]) for u in ours.outputs] == \
         [(u.variable.name, [d.name for d in u.dependencies]) for u in twin.outputs]
     assert ours.coSimulation.needsExecutionTool is False and ours.guid != twin.guid
-    # win64 wherever mingw-w64 is installed (CI installs it; the wine test runs every such binary)
+    # win64 and aarch64-linux wherever their cross compilers are installed (CI installs them; the
+    # slow group runs every such binary under wine and qemu-aarch64)
     windows = {f"binaries/win64/{name}.dll"} if shutil.which("x86_64-w64-mingw32-gcc") else set()
-    assert {n for n in names if n.startswith("binaries/")} == {f"binaries/linux64/{name}.so", *windows}
+    arm = {f"binaries/aarch64-linux/{name}.so"} if shutil.which("aarch64-linux-gnu-gcc") else set()
+    assert {n for n in names if n.startswith("binaries/")} == {f"binaries/linux64/{name}.so", *windows, *arm}
     listed = ours.buildConfigurations[0].sourceFileSets[0].sourceFiles
     assert "fmi2_layer.c" in listed and all(f"sources/{f}" in names for f in listed)
     assert not any(n.startswith("resources/") for n in names)

@@ -85,7 +85,8 @@ def test_each_native_loop_fmu_is_valid_and_declares_the_python_loop_fmus_variabl
     assert ours.defaultExperiment.stopTime == python.defaultExperiment.stopTime
     assert ours.coSimulation.needsExecutionTool is False and ours.guid != python.guid
     assert ours.coSimulation.canGetAndSetFMUstate and ours.coSimulation.canSerializeFMUstate
-    platforms = {"linux64": ".so", "win64": ".dll"} if shutil.which("x86_64-w64-mingw32-gcc") else {"linux64": ".so"}
+    platforms = {"linux64": ".so", **({"win64": ".dll"} if shutil.which("x86_64-w64-mingw32-gcc") else {}),
+                 **({"aarch64-linux": ".so"} if shutil.which("aarch64-linux-gnu-gcc") else {})}
     assert {n for n in names if n.startswith("binaries/")} == {f"binaries/{p}/{name}{s}" for p, s in platforms.items()}
     listed = ours.buildConfigurations[0].sourceFileSets[0].sourceFiles
     models = {Path(c.fmu).stem for c in BY_NAME[name].system().components.values()}
