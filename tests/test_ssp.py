@@ -125,11 +125,24 @@ def test_the_ssd_is_valid_ssp_with_its_experiment_one_parameter_set_and_units(fm
     root = ssd_root(path)
     experiment = root.find("ssd:DefaultExperiment", NS)
     assert (experiment.get("startTime"), experiment.get("stopTime")) == ("0.0", "20.0")
-    step = experiment.find("ssd:Annotations/ssc:Annotation/*", NS)
+    step = experiment.find("ssd:Annotations/ssc:Annotation[@type='org.servo-fmu.cosim.master']/*", NS)
     assert step.get("stepSize") == "0.001"
-    # one set for the archive, on the System, hierarchical names; none on the components
+    osp = experiment.find("ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/"
+                          "osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    assert osp.get("baseStepSize") == "0.001"  # libcosim's
+    # one set for the archive, on the System, hierarchical names; the same set again on each
+    # component it sets, with the FMU's names (what libcosim and Ecos apply)
     assert system_parameters(root) == {"ctrl.repetitive": ("Boolean", "false", None)}
-    assert root.find(".//ssd:Component/ssd:ParameterBindings", NS) is None
+    own = {c.get("name"): c.findall("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet",
+                                    NS) for c in root.iterfind(".//ssd:Component", NS)}
+    assert [len(sets) for sets in own.values()] == [0, 1, 0]  # ref, ctrl, plant
+    (ctrl_set,) = own["ctrl"]
+    assert ctrl_set.get("name") == "paper000_pd"
+    assert [(p.get("name"), p[0].get("value")) for p in ctrl_set.iterfind("ssv:Parameters/ssv:Parameter", NS)] == \
+        [("repetitive", "false")]
+    hints = {c.get("name"): c.find("ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/"
+                                   "osp:StepSizeHint", NS).get("value") for c in root.iterfind(".//ssd:Component", NS)}
+    assert hints == {"ref": "0.001", "ctrl": "0.001", "plant": "0.001"}
     volt = root.find("ssd:Units/ssc:Unit[@name='V']/ssc:BaseUnit", NS)
     assert dict(volt.attrib) == {"kg": "1", "m": "2", "s": "-3", "A": "-1"}
     units = {c.get("name"): c.find("ssc:Real", NS).get("unit")
@@ -162,18 +175,19 @@ def test_integer_parameters_and_mm_units_are_written_as_such(fmu_dir, tmp_path):
 
 def test_paper_001s_pid_is_exported_in_the_units_it_declares(pid_archive, tmp_path):
     """The master feeds the PID metres where it declares mm (paper 001 works in m and N): the
-    archive leaves m -> mm to the tool's unit conversion and rescales the gains into V/mm;
-    the force F_ref [N] into uff [V] passes unchanged, and the file says so."""
+    archive converts m -> mm explicitly (a LinearTransformation of factor 1000, as libcosim and
+    Ecos convert no units) and rescales the gains into V/mm; the force F_ref [N] into uff [V]
+    passes unchanged, and the file says so."""
     root = ssd_root(pid_archive)
     connections = {(c.get("startElement") + "." + c.get("startConnector"),
                     c.get("endElement") + "." + c.get("endConnector")): c
                    for c in root.iterfind(".//ssd:Connection", NS)}
-    for converted in (("ref.r", "ctrl.r"), ("plant.x1", "ctrl.y"), ("ctrl.u", "plant.u")):
-        assert connections[converted].get("suppressUnitConversion") is None
-        assert len(connections[converted]) == 0
-    force = connections[("ref.F_ref", "ctrl.uff")]
-    assert force.get("suppressUnitConversion") == "true"
-    assert force.find("ssc:LinearTransformation", NS).get("factor") == "1.0"
+    for converted, factor in ((("ref.r", "ctrl.r"), "1000.0"), (("plant.x1", "ctrl.y"), "1000.0"),
+                              (("ref.F_ref", "ctrl.uff"), "1.0")):
+        assert connections[converted].get("suppressUnitConversion") == "true"
+        assert connections[converted].find("ssc:LinearTransformation", NS).attrib == {"factor": factor}
+    assert connections[("ctrl.u", "plant.u")].get("suppressUnitConversion") is None  # V into V
+    assert len(connections[("ctrl.u", "plant.u")]) == 0
     gains = SYSTEMS["pid"]().components["ctrl"].parameters
     parameters = system_parameters(root)
     for gain, unit in (("Kp", "V/mm"), ("Ki", "V/(mm.s)"), ("Kd", "V.s/mm")):

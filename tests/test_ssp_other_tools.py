@@ -3,8 +3,9 @@
 What another tool needs to run the experiment an archive came from, checked as pyssp-standard
 reads it: the DefaultExperiment's startTime and stopTime (the experiment's own duration); one
 ParameterSet bound on the System with hierarchical names holding every parameter the system
-sets; every connection's units equal, or convertible by the archive's Unit definitions, or the
-conversion stated explicitly (suppressUnitConversion with a LinearTransformation).
+sets, and the same set on each component it sets; every connection's units equal, or the
+conversion stated explicitly (suppressUnitConversion with a LinearTransformation: for units of
+one dimension, their conversion factor by the archive's Unit definitions).
 """
 from __future__ import annotations
 
@@ -61,6 +62,11 @@ def base_dimensions(unit: str, units) -> dict[str, int]:
     return {k: int(v) for k, v in definition.items() if k not in ("factor", "offset") and int(v)}
 
 
+def base_factor(unit: str, units) -> float:
+    """The factor to SI of ``unit`` as the archive's Units define it (pyssp's reading)."""
+    return float(units.units[unit].base_unit.to_dict().get("factor", 1.0))
+
+
 def test_every_loop_states_its_experiment_for_another_tool(archives):
     assert set(archives) == set(loop_systems())
     for name, (path, system, stop, ssd) in archives.items():
@@ -70,15 +76,24 @@ def test_every_loop_states_its_experiment_for_another_tool(archives):
 
 
 def test_every_loop_has_one_parameter_set_on_the_system_with_every_parameter(archives):
+    """... and the same set, named as the system's, on each component it sets, with the FMU's
+    own names: libcosim and Ecos apply only a component's sets."""
     for name, (path, system, _, ssd) in archives.items():
-        assert all(element.parameter_bindings is None for element in ssd.system.elements), name
         expected = {f"{component}.{parameter}": value for component, c in system.components.items()
                     for parameter, value in c.parameters.items()}
         if not expected:  # the loop runs on the FMUs' start values: nothing to bind
             assert ssd.system.parameter_bindings == [], name
+            assert all(element.parameter_bindings is None for element in ssd.system.elements), name
             continue
         (binding,) = ssd.system.parameter_bindings
         written = {p["name"]: p["type_value"].parameter for p in binding.ssv.parameters}
+        on_components = {}
+        for element in ssd.system.elements:
+            for own in element.parameter_bindings or []:
+                assert own.ssv.name == binding.ssv.name, (name, element.name)
+                on_components.update({f"{element.name}.{p['name']}": p["type_value"].parameter
+                                      for p in own.ssv.parameters})
+        assert on_components == written, name
         assert set(expected) <= set(written), f"{name}: missing {set(expected) - set(written)}"
         for parameter, value in expected.items():
             text = written[parameter]["value"]
@@ -108,9 +123,13 @@ def test_every_connection_carries_its_units_right(archives):
             what = f"{name}: {'.'.join(start)} [{unit_of[start]}] -> {'.'.join(end)} [{unit_of[end]}]"
             if suppressed:
                 assert linear is not None, f"{what}: conversion suppressed without a transformation"
-            elif unit_of[start] != unit_of[end]:
-                assert base_dimensions(unit_of[start], ssd.units) == base_dimensions(unit_of[end], ssd.units), (
-                    f"{what}: units of different dimensions, converted by nothing")
+                if unit_of[start] != unit_of[end] and (base_dimensions(unit_of[start], ssd.units) ==
+                                                       base_dimensions(unit_of[end], ssd.units)):
+                    # spelt out for tools that convert no units (libcosim, Ecos)
+                    factor = base_factor(unit_of[start], ssd.units) / base_factor(unit_of[end], ssd.units)
+                    assert float(linear.get("factor")) == pytest.approx(factor, rel=1e-15), what
+            else:
+                assert unit_of[start] == unit_of[end], f"{what}: a conversion left to the tool"
 
 
 def test_paper_001s_loop_is_right_in_the_units_it_declares(archives):

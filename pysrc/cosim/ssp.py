@@ -10,21 +10,28 @@ another SSP tool needs to run the experiment the archive came from is in SSP 1.0
   is in an annotation of type ``MASTER_ANNOTATION`` (SSP 1.0 has no element for it), as is a
   component's rate where it is not 1;
 - one ParameterSet for the whole archive, bound on the System, with hierarchical names
-  (``ctrl.Kp``): SSP 1.0's rule for system-level bindings, which every tool applies (a tool
-  that applies only one named set applies all of them); typed as the FMU declares them, each
-  Real in the shortest text that reads back as the same double, with its unit;
-- connections whose units agree, or are converted: between different units of one dimension
-  (m into mm) the tool converts by the archive's Unit definitions; where the master passes a
-  value unchanged between units it cannot convert (a force in N into an input in V), the
-  connection says so with ``suppressUnitConversion`` and a LinearTransformation of factor 1;
-  a ``System.transformations`` entry becomes that connection's LinearTransformation.
+  (``ctrl.Kp``): SSP 1.0's naming for system-level bindings, which fmpy's SSP simulator uses
+  too; typed as the FMU declares them, each Real in the shortest text that reads back as the
+  same double, with its unit. The same set, under the same name, is bound again on each
+  component it sets, with the FMU's own names: libcosim and Ecos apply only a component's sets
+  (libcosim its first one by default, Ecos the one ``init(parameter_set=...)`` names);
+- the step once more as the Open Simulation Platform's annotations (``OSP_ANNOTATION``) state
+  it: the experiment's FixedStepAlgorithm baseStepSize (libcosim's master step) and each
+  component's StepSizeHint (libcosim and Ecos step a component every ceil(hint / base step) of
+  their base steps);
+- connections between equal units plain, any other stated with ``suppressUnitConversion`` and
+  a LinearTransformation, so that tools which convert no units (libcosim, Ecos) compute what
+  unit-aware ones do: between different units of one dimension (m into mm) the conversion
+  factor; where the master passes a value unchanged between units it cannot convert (a force in
+  N into an input in V), factor 1; a ``System.transformations`` entry becomes that connection's
+  LinearTransformation.
 
 This master passes values unchanged. A component fed from an output in another unit of the
 same dimension (paper 001's PID, declared in mm and V/mm, fed metres) computes, in the master,
 in the unit it is fed: the export writes it in its declared units instead (``_used_units``):
-its connections are left to the tool's unit conversion and its Real parameters whose units
-contain the substituted unit (the gains, V/m -> V/mm) are rescaled, so that in any tool the
-FMU computes the same physical result in the units it declares.
+its connections convert (m -> mm, factor 1000) and its Real parameters whose units contain the
+substituted unit (the gains, V/m -> V/mm) are rescaled, so that in any tool the FMU computes the
+same physical result in the units it declares.
 
 ``load_ssp`` reads an archive as a hostile file: only the ssd and the FMUs it references are
 unpacked, into a folder private to the process, under ``cosim.system.ArchiveLimits``; a
@@ -54,9 +61,13 @@ from .system import (Component, LinearTransformation, System, WiringError, check
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "master": "urn:servo-fmu:cosim:master"}
+      "master": "urn:servo-fmu:cosim:master",
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
 #: the Annotation type of the master's settings: FixedStepMaster stepSize, Sampling rate
 MASTER_ANNOTATION = "org.servo-fmu.cosim.master"
+#: the Annotation type of the Open Simulation Platform's settings, which libcosim and Ecos read:
+#: the experiment's FixedStepAlgorithm baseStepSize (libcosim), a component's StepSizeHint (both)
+OSP_ANNOTATION = "com.opensimulationplatform"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSD = "SystemStructure.ssd"
 #: an ssd (or ssv) larger than this is refused unread; ours are 5-20 kB
@@ -281,11 +292,14 @@ def _parameter_set(name: str, entries):
     return parameter_set
 
 
-def _annotation(parent, tag: str, **attributes) -> None:
-    """Append Annotations / Annotation (MASTER_ANNOTATION) / master:<tag attributes> to parent."""
-    annotation = etree.SubElement(etree.SubElement(parent, _q("ssd", "Annotations")),
-                                  _q("ssc", "Annotation"), type=MASTER_ANNOTATION)
-    etree.SubElement(annotation, _q("master", tag), attributes, nsmap={"master": NS["master"]})
+def _annotation(parent, kind: str, tag: str, **attributes):
+    """Append an Annotation of type ``kind`` holding <tag attributes> (a qualified tag) to the
+    Annotations of parent (made when it has none); return that element."""
+    annotations = parent.find("ssd:Annotations", NS)
+    if annotations is None:
+        annotations = etree.SubElement(parent, _q("ssd", "Annotations"))
+    annotation = etree.SubElement(annotations, _q("ssc", "Annotation"), type=kind)
+    return etree.SubElement(annotation, tag, attributes)
 
 
 def _linear_transformation(connection, factor: float, offset: float) -> None:
@@ -304,11 +318,16 @@ def system_structure(system: System, name: str, sources: dict[str, str], start_t
     resolved_connections(system)  # a system the master would refuse is not exported either
     used = _used_units(system)
     declared = _declared_units(system)
+    # every prefix declared here: libcosim's and Ecos's readers match prefixed names, and take
+    # a namespace declaration on an annotation's element for one more child
     root = etree.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=name,
-                         generationTool=f"servo-fmu {__version__}",
-                         nsmap={p: NS[p] for p in ("ssd", "ssc", "ssv")})
+                         generationTool=f"servo-fmu {__version__}", nsmap=NS)
     ssd_system = etree.SubElement(root, _q("ssd", "System"), name=name)
     entries = _system_parameters(system, used)
+    per_component: dict[str, list] = {}
+    for parameter, variable, value in entries:
+        component_name, _, inner = parameter.partition(".")
+        per_component.setdefault(component_name, []).append((inner, variable, value))
     if entries:
         binding = etree.SubElement(etree.SubElement(ssd_system, _q("ssd", "ParameterBindings")),
                                    _q("ssd", "ParameterBinding"))
@@ -330,8 +349,20 @@ def system_structure(system: System, name: str, sources: dict[str, str], start_t
                     if variable.type == "Real" and variable.unit and si_base_unit(variable.unit):
                         typed.set("unit", variable.unit)
                         units.add(variable.unit)
+        if component_name in per_component:
+            # the system's set again, on the component and under the FMU's own names: libcosim
+            # and Ecos apply a component's sets only (libcosim its first by default, Ecos the set
+            # init(parameter_set=name) names), and neither the system's
+            binding = etree.SubElement(etree.SubElement(element, _q("ssd", "ParameterBindings")),
+                                       _q("ssd", "ParameterBinding"))
+            etree.SubElement(binding, _q("ssd", "ParameterValues")).append(
+                _parameter_set(name, per_component[component_name]))
         if component.rate != 1:
-            _annotation(element, "Sampling", rate=str(int(component.rate)))
+            _annotation(element, MASTER_ANNOTATION, _q("master", "Sampling"), rate=str(int(component.rate)))
+        # the component's step, for a tool whose base step is another (both step it every
+        # ceil(hint / base step) base steps)
+        _annotation(element, OSP_ANNOTATION, _q("osp", "StepSizeHint"),
+                    value=_xs_double(float(system.step * component.rate)))
     if system.connections:
         connections = etree.SubElement(ssd_system, _q("ssd", "Connections"))
         for start, end in system.connections:
@@ -350,14 +381,24 @@ def system_structure(system: System, name: str, sources: dict[str, str], start_t
                 continue
             start_unit = _substituted(declared[start], used[start_element])
             end_unit = _substituted(declared[end], used[end_element])
-            if start_unit != end_unit and start_unit is not None and end_unit is not None:
+            if start_unit is None or end_unit is None or declared[start] == declared[end]:
+                continue
+            if start_unit != end_unit:
                 _linear_transformation(connection, 1.0, 0.0)  # what the master does: unchanged
+            else:
+                # between the declared units, the conversion spelt out: libcosim and Ecos apply a
+                # LinearTransformation but convert no units
+                _linear_transformation(connection, si_base_unit(declared[start])[0] / si_base_unit(declared[end])[0],
+                                       0.0)
     units_element = _units_element(_q("ssd", "Units"), units)
     if units_element is not None:
         root.append(units_element)
     experiment = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
                                   startTime=_xs_double(start_time), stopTime=_xs_double(stop_time))
-    _annotation(experiment, "FixedStepMaster", stepSize=_xs_double(float(system.step)))
+    step = _xs_double(float(system.step))
+    _annotation(experiment, MASTER_ANNOTATION, _q("master", "FixedStepMaster"), stepSize=step)
+    algorithm = _annotation(experiment, OSP_ANNOTATION, _q("osp", "Algorithm"))  # libcosim's master step
+    etree.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), baseStepSize=step)
     validate_tree(root, "SystemStructureDescription.xsd")
     return root
 
