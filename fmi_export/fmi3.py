@@ -6,7 +6,8 @@ variabilities, descriptions and dependencies, plus the independent variable ``ti
 requires), under an instantiation token of its own; its sources are the FMI 2.0 archive's with the
 FMI 3.0 front (fmi3_layer.c and the FMI 3.0 headers) in place of the FMI 2.0 one, listed in
 ``sources/buildDescription.xml``; its binaries are x86_64-linux and, where their cross compilers
-are installed, x86_64-windows (mingw-w64) and aarch64-linux (gcc-aarch64-linux-gnu). The variable table model_info.h is generated from the FMI 2.0 description
+are installed, x86_64-windows (mingw-w64) and aarch64-linux (gcc-aarch64-linux-gnu). The variable
+table model_info.h is generated from the FMI 2.0 description
 (:func:`fmi_export.variable_table_header`) with the token as its GUID and ``time`` added.
 """
 from __future__ import annotations
@@ -174,7 +175,9 @@ def build_fmi3_fmu(fmi2_fmu: Path, output: Path, platforms: tuple[str, ...]) -> 
     token = instantiation_token(fmi2_root.get("guid"), sources)
     identifier = fmi2_root.find("CoSimulation").get("modelIdentifier")
     sources["model_info.h"] = variable_table_header(table_description(fmi2_description, token)).encode()
-    sources["buildDescription.xml"] = build_description(identifier, sorted(sources))
+    # the top-level C files only, as the FMI 2.0 archive lists them: a loop's component twins in
+    # their folders are included by its component_<Model>.c units
+    sources["buildDescription.xml"] = build_description(identifier, sorted(name for name in sources if "/" not in name))
     return native.write_archive(output, fmi3_model_description(fmi2_description, token), sources, identifier,
                                 {platform: PLATFORMS[platform] for platform in platforms})
 

@@ -13,7 +13,12 @@ output whose peak stays below 1 in its unit, absolute:
 - single FMUs: 300 steps of 1 ms under an input sequence that moves every Real input (aarch64;
   win64 is tests/test_native_fmus.py's and tests/test_fmi3_fmus.py's);
 - loop FMUs: their whole DefaultExperiment at its 1 ms step, the papers' figures (20 s, 80 s,
-  6.4 s), on both platforms.
+  6.4 s), on both platforms;
+- what the README tells a tool on another platform: compiling the C files an archive lists
+  (FMI 2.0: the modelDescription's SourceFiles, FMI 3.0: sources/buildDescription.xml) as C99
+  with sources/ on the include path gives a binary that runs as the shipped one (aarch64 under
+  qemu, 300 steps: equal to the last bit). In a GNU mode instead of -std=c99, gcc for aarch64
+  fuses multiply-adds, which moved ShapedPIDLoop's u by 8.8e-10 V over its experiment.
 
 Measured (Debian 12: gcc 12.2, mingw-w64 10, glibc 2.36, wine 8.0, qemu 7.2), identical for
 the FMI 2.0 and FMI 3.0 archives. The single FMUs are equal on aarch64 but for ShapedReference
@@ -37,6 +42,7 @@ import os
 import shutil
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -162,3 +168,31 @@ def test_every_single_fmus_aarch64_binary_under_qemu_gives_the_linux64_outputs(a
 def test_every_loop_fmu_over_its_default_experiment_gives_the_linux64_outputs(archives, hosts, tmp_path, name,
                                                                               version, platform):
     assert compare(archives, hosts, tmp_path, name, version, platform, loop=True) <= LOOP_BOUND[name]
+
+
+def listed_sources(unpacked: Path, version: int) -> list[str]:
+    """The C files the archive tells a tool to compile, as paths under sources/."""
+    if version == 2:
+        root = ET.parse(unpacked / "modelDescription.xml").getroot()
+        return [f.get("name") for f in root.find("CoSimulation/SourceFiles")]
+    root = ET.parse(unpacked / "sources" / "buildDescription.xml").getroot()
+    return [f.get("name") for f in root.iter("SourceFile")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", SINGLES + LOOPS)
+def test_the_readmes_compile_of_the_listed_sources_runs_as_the_shipped_aarch64_binary(archives, hosts, tmp_path,
+                                                                                    name, version):
+    compiler = PLATFORMS["aarch64-linux"][1]
+    unpacked = Path(extract(str(archives[version] / f"{name}.fmu"), str(tmp_path / "shipped")))
+    shipped = host_run(hosts[version, "aarch64-linux"], unpacked, version, "aarch64-linux", 300, 1e-3, True)
+    binary = unpacked / "binaries" / "aarch64-linux" / f"{name}.so"
+    binary.unlink()
+    sources = unpacked / "sources"
+    subprocess.run([compiler, "-shared", "-fPIC", "-std=c99", "-O2", "-I", str(sources),
+                    *(str(sources / f) for f in listed_sources(unpacked, version)), "-o", str(binary), "-lm"],
+                   check=True)
+    compiled = host_run(hosts[version, "aarch64-linux"], unpacked, version, "aarch64-linux", 300, 1e-3, True)
+    assert np.max(np.abs(shipped[-1, 1:] - shipped[0, 1:])) > 0, "the outputs must move, or the test shows nothing"
+    assert np.array_equal(compiled, shipped)
