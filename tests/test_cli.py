@@ -202,9 +202,12 @@ def test_the_readme_fmu_alone_lines_write_a_csv_and_a_png(fmu_dir, tmp_path):
     assert fmpy.returncode == 0, fmpy.stderr
     lines = csv.read_text().splitlines()
     assert lines[0] == '"time","x1","v1","x2","v2","u_applied"'
-    assert lines[1:4] == ["0.0,0.0,0.0,0.0,0.0,0.0", "0.1,0.0,0.0,0.0,0.0,0.0",  # as the README quotes
-                          "0.2,0.0049056212662632395,0.08530153288306902,0.0003207605618513043,"
-                          "0.011572052015314221,0.5"]
+    # the rows the README quotes, to 1e-12: the last digits follow the CPU's BLAS kernels (scipy's
+    # expm), and an AMD EPYC prints v1 = 0.085301532883069 where the README shows ...06902
+    quoted = [[0.0] * 6, [0.1] + [0.0] * 5,
+              [0.2, 0.0049056212662632395, 0.08530153288306902, 0.0003207605618513043, 0.011572052015314221, 0.5]]
+    rows = [[float(x) for x in line.split(",")] for line in lines[1:4]]
+    np.testing.assert_allclose(rows, quoted, rtol=1e-12, atol=0)
     plot = cosim("plot", str(csv), str(png), "--variables", "x1", "x2", cwd=tmp_path, env_dir=fmu_dir,
                  DISPLAY="")
     assert plot.returncode == 0, plot.stderr
