@@ -45,9 +45,7 @@ typedef struct {
     const char *unit;           /* "" when none */
 } Variable;
 
-/* model_info.h defines MODEL_IDENTIFIER, MODEL_GUID, MODEL_VARIABLES[], MODEL_N_VARIABLES and
- * MODEL_HAS_REAL, MODEL_HAS_INTEGER, MODEL_HAS_BOOLEAN, MODEL_HAS_STRING: 1 for each type the model
- * has variables of, else 0. */
+/* model_info.h defines MODEL_IDENTIFIER, MODEL_GUID, MODEL_VARIABLES[] and MODEL_N_VARIABLES. */
 
 /* The instance of the layer a back end reports to. */
 typedef struct Instance Instance;
@@ -112,13 +110,12 @@ double state_read_double(StateReader *reader);
  *   model_enter_initialization / model_exit_initialization
  *                        the FMI calls of those names: derive what the parameters imply (matrices,
  *                        delay lines); outputs must be readable from entering initialisation on.
- *   model_get_* / model_set_*
- *                        nvr values by value reference (all of that type, checked by the layer;
- *                        set values are inside their declared range). Setting a parameter in
- *                        initialisation mode re-derives what depends on it. A back end defines
- *                        the accessors of the types its model has variables of and no others: the
- *                        layer calls a type's accessors only under #if MODEL_HAS_<TYPE>. The
- *                        Python back end, which runs any pythonfmu model, defines all of them.
+ *   model_get / model_set
+ *                        nvr values of one type by value reference (each of that type, checked by
+ *                        the layer; set values are inside their declared range): values is a
+ *                        double[] for Reals, an int[] for Integers and Booleans, a const char *[]
+ *                        for Strings (which stay valid until the next call on the model). Setting
+ *                        a parameter in initialisation mode re-derives what depends on it.
  *   model_do_step        advance from time to time + h (h > 0, finite; time is the model's own).
  *   model_save_state     append the model's whole state (every number that a restored model needs
  *                        to continue exactly as this one would) to buffer.
@@ -133,17 +130,8 @@ void model_free(void *model);
 int model_setup_experiment(void *model, double start_time);
 int model_enter_initialization(void *model);
 int model_exit_initialization(void *model);
-/* Declared for every type: this header also serves files that see no model_info.h (the shared
- * numerics, the Python back end), and a call of an accessor a back end lacks fails to link. */
-int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[]);
-int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[]);
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[]);
-int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[]);
-int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[]);
-int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[]);
-/* Strings returned stay valid until the next call on the model. */
-int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[]);
-int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[]);
+int model_get(void *model, VariableType type, const unsigned int vr[], size_t nvr, void *values);
+int model_set(void *model, VariableType type, const unsigned int vr[], size_t nvr, const void *values);
 int model_do_step(void *model, double time, double h);
 int model_save_state(void *model, StateBuffer *buffer);
 int model_load_state(void *model, const unsigned char *data, size_t size, double time);

@@ -156,44 +156,14 @@ static const Variable *variable_of(unsigned int vr)
     return NULL;
 }
 
-/* The back end's accessors of the types the model has variables of (model_info.h's MODEL_HAS_<TYPE>):
- * a back end defines no others, and check_references has refused any other type before these run. */
 static int back_end_get(Instance *inst, VariableType type, const unsigned int vr[], size_t nvr, void *values)
 {
-    switch (type) {
-#if MODEL_HAS_REAL
-    case VAR_REAL: return model_get_real(inst->model, vr, nvr, values);
-#endif
-#if MODEL_HAS_INTEGER
-    case VAR_INTEGER: return model_get_integer(inst->model, vr, nvr, values);
-#endif
-#if MODEL_HAS_BOOLEAN
-    case VAR_BOOLEAN: return model_get_boolean(inst->model, vr, nvr, values);
-#endif
-#if MODEL_HAS_STRING
-    case VAR_STRING: return model_get_string(inst->model, vr, nvr, values);
-#endif
-    default: return 0;
-    }
+    return model_get(inst->model, type, vr, nvr, values);
 }
 
 static int back_end_set(Instance *inst, VariableType type, const unsigned int vr[], size_t nvr, const void *values)
 {
-    switch (type) {
-#if MODEL_HAS_REAL
-    case VAR_REAL: return model_set_real(inst->model, vr, nvr, values);
-#endif
-#if MODEL_HAS_INTEGER
-    case VAR_INTEGER: return model_set_integer(inst->model, vr, nvr, values);
-#endif
-#if MODEL_HAS_BOOLEAN
-    case VAR_BOOLEAN: return model_set_boolean(inst->model, vr, nvr, values);
-#endif
-#if MODEL_HAS_STRING
-    case VAR_STRING: return model_set_string(inst->model, vr, nvr, values);
-#endif
-    default: return 0;
-    }
+    return model_set(inst->model, type, vr, nvr, values);
 }
 
 static int check_references(Instance *inst, const char *function, const unsigned int vr[], size_t nvr,

@@ -88,7 +88,7 @@ typedef struct {
     PyObject *slave;
     PyObject *real_getters; /* list indexed by value reference: callable or None; NULL: none */
     PyObject *real_setters; /* the same for setters */
-    char **strings;         /* model_get_string results, valid until the next call */
+    char **strings;         /* get_string results, valid until the next call */
     size_t n_strings;
 } Model;
 
@@ -336,8 +336,8 @@ static void release_bridge_if_unused(void)
 /* The back end                                                             */
 /* ------------------------------------------------------------------------ */
 
-/* Caches the slave's Real getters and setters (bridge.real_accessors), which model_get_real and
- * model_set_real then call directly; without them every call goes through get_real and set_real. */
+/* Caches the slave's Real getters and setters (bridge.real_accessors), which get_real and set_real
+ * then call directly; without them every call goes through the slave's get_real and set_real. */
 static void bind_real_accessors(Model *m)
 {
     PyObject *accessors = bridge_call("real_accessors", py.Py_BuildValue("(O)", m->slave));
@@ -546,7 +546,7 @@ static int finish_get(const Model *m, PyObject *values, const char *method)
     return 1;
 }
 
-int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
+static int get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
 {
     Model *m = model;
     ENTER(m);
@@ -568,25 +568,18 @@ int model_get_real(void *model, const unsigned int vr[], size_t nvr, double valu
     LEAVE(finish_get(m, values, "get_real"));
 }
 
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
+/* Integers, or Booleans (as 0 and 1): pythonfmu's get_integer or get_boolean */
+static int get_whole(void *model, const unsigned int vr[], size_t nvr, int value[], int boolean)
 {
     Model *m = model;
+    const char *method = boolean ? "get_boolean" : "get_integer";
     ENTER(m);
-    PyObject *values = get_values(m, "get_integer", vr, nvr);
-    if (values != NULL) COPY_ITEMS(values, nvr, value, as_integer);
-    LEAVE(finish_get(m, values, "get_integer"));
+    PyObject *values = get_values(m, method, vr, nvr);
+    if (values != NULL) COPY_ITEMS(values, nvr, value, (boolean ? as_boolean : as_integer));
+    LEAVE(finish_get(m, values, method));
 }
 
-int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    Model *m = model;
-    ENTER(m);
-    PyObject *values = get_values(m, "get_boolean", vr, nvr);
-    if (values != NULL) COPY_ITEMS(values, nvr, value, as_boolean);
-    LEAVE(finish_get(m, values, "get_boolean"));
-}
-
-int model_get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
+static int get_string(void *model, const unsigned int vr[], size_t nvr, const char *value[])
 {
     Model *m = model;
     ENTER(m);
@@ -632,7 +625,7 @@ static int set_values(const Model *m, const char *method, const unsigned int vr[
         py.PyList_SetItem(list, (Py_ssize_t)i_, make);      \
     }
 
-int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
+static int set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
 {
     Model *m = model;
     ENTER(m);
@@ -652,28 +645,40 @@ int model_set_real(void *model, const unsigned int vr[], size_t nvr, const doubl
     LEAVE(set_values(m, "set_real", vr, nvr, values));
 }
 
-int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
+static int set_whole(void *model, const unsigned int vr[], size_t nvr, const int value[], int boolean)
 {
     Model *m = model;
     ENTER(m);
-    VALUE_LIST(values, nvr, py.PyLong_FromLong(value[i_]));
-    LEAVE(set_values(m, "set_integer", vr, nvr, values));
+    VALUE_LIST(values, nvr, boolean ? py.PyBool_FromLong(value[i_]) : py.PyLong_FromLong(value[i_]));
+    LEAVE(set_values(m, boolean ? "set_boolean" : "set_integer", vr, nvr, values));
 }
 
-int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    Model *m = model;
-    ENTER(m);
-    VALUE_LIST(values, nvr, py.PyBool_FromLong(value[i_]));
-    LEAVE(set_values(m, "set_boolean", vr, nvr, values));
-}
-
-int model_set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
+static int set_string(void *model, const unsigned int vr[], size_t nvr, const char *const value[])
 {
     Model *m = model;
     ENTER(m);
     VALUE_LIST(values, nvr, py.PyUnicode_FromString(value[i_]));
     LEAVE(set_values(m, "set_string", vr, nvr, values));
+}
+
+int model_get(void *model, VariableType type, const unsigned int vr[], size_t nvr, void *values)
+{
+    switch (type) {
+    case VAR_REAL: return get_real(model, vr, nvr, values);
+    case VAR_INTEGER: return get_whole(model, vr, nvr, values, 0);
+    case VAR_BOOLEAN: return get_whole(model, vr, nvr, values, 1);
+    default: return get_string(model, vr, nvr, values);
+    }
+}
+
+int model_set(void *model, VariableType type, const unsigned int vr[], size_t nvr, const void *values)
+{
+    switch (type) {
+    case VAR_REAL: return set_real(model, vr, nvr, values);
+    case VAR_INTEGER: return set_whole(model, vr, nvr, values, 0);
+    case VAR_BOOLEAN: return set_whole(model, vr, nvr, values, 1);
+    default: return set_string(model, vr, nvr, values);
+    }
 }
 
 int model_save_state(void *model, StateBuffer *buffer)

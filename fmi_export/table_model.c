@@ -215,41 +215,16 @@ static int set_values(Model *m, const unsigned int vr[], size_t nvr, const doubl
     return parameter && m->phase == PHASE_INITIALISING ? derive(m) : 1;
 }
 
-#if MODEL_HAS_REAL
-int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
+int model_get(void *model, VariableType type, const unsigned int vr[], size_t nvr, void *values)
 {
-    return get_values(model, vr, nvr, value, NULL);
+    return type == VAR_REAL ? get_values(model, vr, nvr, values, NULL) : get_values(model, vr, nvr, NULL, values);
 }
 
-int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
+int model_set(void *model, VariableType type, const unsigned int vr[], size_t nvr, const void *values)
 {
-    return set_values(model, vr, nvr, value, NULL, 0);
+    return type == VAR_REAL ? set_values(model, vr, nvr, values, NULL, 0)
+                            : set_values(model, vr, nvr, NULL, values, type == VAR_BOOLEAN);
 }
-#endif
-
-#if MODEL_HAS_INTEGER
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    return get_values(model, vr, nvr, NULL, value);
-}
-
-int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    return set_values(model, vr, nvr, NULL, value, 0);
-}
-#endif
-
-#if MODEL_HAS_BOOLEAN
-int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    return get_values(model, vr, nvr, NULL, value);
-}
-
-int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    return set_values(model, vr, nvr, NULL, value, 1);
-}
-#endif
 
 int model_do_step(void *model, double time, double h)
 {

@@ -67,8 +67,8 @@ static int pass_links(Loop *loop)
         const LoopLink *link = &LOOP_LINKS[i];
         const Variable *target = &link->target_variable;
         double value;
-        int result = model_of((size_t)link->source)->get_real(loop->components[link->source], &link->source_vr, 1,
-                                                              &value);
+        int result = model_of((size_t)link->source)->get(loop->components[link->source], VAR_REAL, &link->source_vr,
+                                                          1, &value);
         if (result <= 0)
             return result;
         /* what the input's FMU refuses from the master (and closed_loop.py's setters from the loop) */
@@ -77,7 +77,7 @@ static int pass_links(Loop *loop)
                       isfinite(value) ? "out of its range" : "not finite");
             return 0;
         }
-        result = model_of((size_t)link->target)->set_real(loop->components[link->target], &target->vr, 1, &value);
+        result = model_of((size_t)link->target)->set(loop->components[link->target], VAR_REAL, &target->vr, 1, &value);
         if (result <= 0)
             return result;
     }
@@ -89,8 +89,8 @@ static int read_outputs(Loop *loop)
     size_t i;
     for (i = 0; i < LOOP_N_OUTPUTS; i++) {
         const LoopOutput *output = &LOOP_OUTPUTS[i];
-        int result = model_of((size_t)output->component)->get_real(loop->components[output->component],
-                                                                   &output->component_vr, 1, &loop->outputs[i]);
+        int result = model_of((size_t)output->component)->get(loop->components[output->component], VAR_REAL,
+                                                              &output->component_vr, 1, &loop->outputs[i]);
         if (result <= 0)
             return result;
     }
@@ -107,18 +107,11 @@ static int propagate(Loop *loop)
 
 static int set_parameter(Loop *loop, const LoopParameter *parameter)
 {
-    const ComponentModel *model = model_of((size_t)parameter->component);
-    void *component = loop->components[parameter->component];
     double value = loop->parameters[parameter - LOOP_PARAMETERS];
     int whole = (int)value;
-    switch (parameter->type) {
-    case VAR_REAL: return model->set_real(component, &parameter->component_vr, 1, &value);
-    case VAR_INTEGER: return model->set_integer(component, &parameter->component_vr, 1, &whole);
-    case VAR_BOOLEAN: return model->set_boolean(component, &parameter->component_vr, 1, &whole);
-    default: /* fmi_export.native.loop_info_header refuses String parameters; a hand-made header may not */
-        layer_log(loop->instance, 3, "parameter value reference %u has a type loops do not carry", parameter->vr);
-        return 0;
-    }
+    return model_of((size_t)parameter->component)->set(loop->components[parameter->component], parameter->type,
+                                                       &parameter->component_vr, 1,
+                                                       parameter->type == VAR_REAL ? (const void *)&value : &whole);
 }
 
 /* Every component made, with the loop's parameters, through its initialisation, and the links
@@ -225,20 +218,21 @@ static int no_variable(const Loop *loop, VariableType type, unsigned int vr)
     return 0;
 }
 
-int model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[])
+static int get_values(Loop *loop, VariableType type, const unsigned int vr[], size_t nvr, double *real, int *whole)
 {
-    Loop *loop = model;
     size_t i, j;
     for (i = 0; i < nvr; i++) {
-        const LoopParameter *parameter;
-        for (j = 0; j < LOOP_N_OUTPUTS && LOOP_OUTPUTS[j].vr != vr[i]; j++)
+        const LoopParameter *parameter = parameter_of(vr[i], type);
+        for (j = 0; type == VAR_REAL && j < LOOP_N_OUTPUTS && LOOP_OUTPUTS[j].vr != vr[i]; j++)
             ;
-        if (j < LOOP_N_OUTPUTS)
-            value[i] = loop->outputs[j];
-        else if ((parameter = parameter_of(vr[i], VAR_REAL)) != NULL)
-            value[i] = loop->parameters[parameter - LOOP_PARAMETERS];
+        if (type == VAR_REAL && j < LOOP_N_OUTPUTS)
+            real[i] = loop->outputs[j];
+        else if (parameter == NULL)
+            return no_variable(loop, type, vr[i]);
+        else if (type == VAR_REAL)
+            real[i] = loop->parameters[parameter - LOOP_PARAMETERS];
         else
-            return no_variable(loop, VAR_REAL, vr[i]);
+            whole[i] = (int)loop->parameters[parameter - LOOP_PARAMETERS];
     }
     return 1;
 }
@@ -260,50 +254,17 @@ static int set_parameters(Loop *loop, VariableType type, const unsigned int vr[]
     return nvr > 0 && loop->initialising ? prepare(loop) : 1;
 }
 
-int model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[])
+int model_get(void *model, VariableType type, const unsigned int vr[], size_t nvr, void *values)
 {
-    return set_parameters(model, VAR_REAL, vr, nvr, value, NULL);
+    return type == VAR_REAL ? get_values(model, type, vr, nvr, values, NULL)
+                            : get_values(model, type, vr, nvr, NULL, values);
 }
 
-/* The loop's Integer and Boolean parameters, read and set by accessors of the types it has only
- * (fmu_layer.h). */
-#if MODEL_HAS_INTEGER || MODEL_HAS_BOOLEAN
-static int get_parameters(Loop *loop, VariableType type, const unsigned int vr[], size_t nvr, int value[])
+int model_set(void *model, VariableType type, const unsigned int vr[], size_t nvr, const void *values)
 {
-    size_t i;
-    for (i = 0; i < nvr; i++) {
-        const LoopParameter *parameter = parameter_of(vr[i], type);
-        if (parameter == NULL)
-            return no_variable(loop, type, vr[i]);
-        value[i] = (int)loop->parameters[parameter - LOOP_PARAMETERS];
-    }
-    return 1;
+    return type == VAR_REAL ? set_parameters(model, type, vr, nvr, values, NULL)
+                            : set_parameters(model, type, vr, nvr, NULL, values);
 }
-#endif
-
-#if MODEL_HAS_INTEGER
-int model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    return get_parameters(model, VAR_INTEGER, vr, nvr, value);
-}
-
-int model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    return set_parameters(model, VAR_INTEGER, vr, nvr, NULL, value);
-}
-#endif
-
-#if MODEL_HAS_BOOLEAN
-int model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[])
-{
-    return get_parameters(model, VAR_BOOLEAN, vr, nvr, value);
-}
-
-int model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[])
-{
-    return set_parameters(model, VAR_BOOLEAN, vr, nvr, NULL, value);
-}
-#endif
 
 int model_do_step(void *model, double time, double h)
 {
@@ -406,19 +367,15 @@ static int parameters_agree(const Loop *loop)
     size_t i;
     for (i = 0; i < LOOP_N_PARAMETERS; i++) {
         const LoopParameter *parameter = &LOOP_PARAMETERS[i];
-        const ComponentModel *model = model_of((size_t)parameter->component);
-        void *component = loop->components[parameter->component];
         double real = 0.0;
-        int whole = 0, result;
-        switch (parameter->type) {
-        case VAR_REAL: result = model->get_real(component, &parameter->component_vr, 1, &real); break;
-        case VAR_INTEGER: result = model->get_integer(component, &parameter->component_vr, 1, &whole); break;
-        default: result = model->get_boolean(component, &parameter->component_vr, 1, &whole); break;
-        }
-        if (parameter->type != VAR_REAL)
-            real = whole;
+        int whole = 0;
+        int result = model_of((size_t)parameter->component)->get(loop->components[parameter->component],
+                                                                 parameter->type, &parameter->component_vr, 1,
+                                                                 parameter->type == VAR_REAL ? (void *)&real : &whole);
         if (result <= 0)
             return result;
+        if (parameter->type != VAR_REAL)
+            real = whole;
         if (real != loop->parameters[i]) {
             layer_log(loop->instance, 3, "%s state: component %s has %s = %.17g, the loop %.17g: the state was altered",
                       MODEL_IDENTIFIER, LOOP_COMPONENTS[parameter->component].name, loop_variable(parameter)->name, real,

@@ -12,11 +12,7 @@
 
 #include "fmu_layer.h"
 
-/* One component model's back end, as fmu_layer.h declares it, as far as the loop uses it: it reads
- * and writes Reals and reads and sets parameters. The Integer and Boolean accessors are NULL for a
- * model without variables of that type, whose back end has no such function; no loop parameter
- * reaches them (fmi_export.native.loop_info_header gives each parameter its component variable's
- * type). */
+/* One component model's back end, as fmu_layer.h declares it, renamed <Model>_model_*. */
 typedef struct {
     const char *identifier;
     int (*instantiate)(Instance *instance, const char *resources, void **model);
@@ -24,45 +20,31 @@ typedef struct {
     int (*setup_experiment)(void *model, double start_time);
     int (*enter_initialization)(void *model);
     int (*exit_initialization)(void *model);
-    int (*get_real)(void *model, const unsigned int vr[], size_t nvr, double value[]);
-    int (*set_real)(void *model, const unsigned int vr[], size_t nvr, const double value[]);
-    int (*get_integer)(void *model, const unsigned int vr[], size_t nvr, int value[]);
-    int (*set_integer)(void *model, const unsigned int vr[], size_t nvr, const int value[]);
-    int (*get_boolean)(void *model, const unsigned int vr[], size_t nvr, int value[]);
-    int (*set_boolean)(void *model, const unsigned int vr[], size_t nvr, const int value[]);
+    int (*get)(void *model, VariableType type, const unsigned int vr[], size_t nvr, void *values);
+    int (*set)(void *model, VariableType type, const unsigned int vr[], size_t nvr, const void *values);
     int (*do_step)(void *model, double time, double h);
     int (*save_state)(void *model, StateBuffer *buffer);
     int (*load_state)(void *model, const unsigned char *data, size_t size, double time);
 } ComponentModel;
 
-/* The prototypes of a model's renamed back end. */
+/* The prototypes of a model's renamed back end, and its table. */
 #define LOOP_DECLARE_COMPONENT_MODEL(prefix)                                                         \
     int prefix##_model_instantiate(Instance *instance, const char *resources, void **model);         \
     void prefix##_model_free(void *model);                                                           \
     int prefix##_model_setup_experiment(void *model, double start_time);                             \
     int prefix##_model_enter_initialization(void *model);                                            \
     int prefix##_model_exit_initialization(void *model);                                             \
-    int prefix##_model_get_real(void *model, const unsigned int vr[], size_t nvr, double value[]);    \
-    int prefix##_model_set_real(void *model, const unsigned int vr[], size_t nvr, const double value[]); \
-    int prefix##_model_get_integer(void *model, const unsigned int vr[], size_t nvr, int value[]);   \
-    int prefix##_model_set_integer(void *model, const unsigned int vr[], size_t nvr, const int value[]); \
-    int prefix##_model_get_boolean(void *model, const unsigned int vr[], size_t nvr, int value[]);   \
-    int prefix##_model_set_boolean(void *model, const unsigned int vr[], size_t nvr, const int value[]); \
+    int prefix##_model_get(void *model, VariableType type, const unsigned int vr[], size_t nvr, void *values); \
+    int prefix##_model_set(void *model, VariableType type, const unsigned int vr[], size_t nvr,      \
+                           const void *values);                                                      \
     int prefix##_model_do_step(void *model, double time, double h);                                  \
     int prefix##_model_save_state(void *model, StateBuffer *buffer);                                 \
     int prefix##_model_load_state(void *model, const unsigned char *data, size_t size, double time);
 
-/* Its table: {LOOP_COMPONENT_MODEL(prefix)}, with LOOP_COMPONENT_SETS_INTEGER(prefix) and
- * LOOP_COMPONENT_SETS_BOOLEAN(prefix) added for a model with variables of those types. */
 #define LOOP_COMPONENT_MODEL(prefix)                                                                 \
-    .identifier = #prefix, .instantiate = prefix##_model_instantiate, .free_model = prefix##_model_free, \
-    .setup_experiment = prefix##_model_setup_experiment,                                             \
-    .enter_initialization = prefix##_model_enter_initialization,                                     \
-    .exit_initialization = prefix##_model_exit_initialization, .get_real = prefix##_model_get_real,  \
-    .set_real = prefix##_model_set_real, .do_step = prefix##_model_do_step,                          \
-    .save_state = prefix##_model_save_state, .load_state = prefix##_model_load_state
-#define LOOP_COMPONENT_SETS_INTEGER(prefix) .get_integer = prefix##_model_get_integer, .set_integer = prefix##_model_set_integer
-#define LOOP_COMPONENT_SETS_BOOLEAN(prefix) .get_boolean = prefix##_model_get_boolean, .set_boolean = prefix##_model_set_boolean
+    {#prefix, prefix##_model_instantiate, prefix##_model_free, prefix##_model_setup_experiment,      \
+     prefix##_model_enter_initialization, prefix##_model_exit_initialization, prefix##_model_get,   \
+     prefix##_model_set, prefix##_model_do_step, prefix##_model_save_state, prefix##_model_load_state}
 
 typedef struct {
     const char *name; /* the System's component name: "ctrl" */

@@ -88,8 +88,8 @@ static int pick_pade_structure(int n, double *a, double *a2, double *a4, double 
                              u * 5914384781877411840000.0,
                              u * 113250775606021113483283660800000000.0};
     double abs_a[N2], v[EXPM_MAX_N], a10[N2];
-    double norm_a, d4, d6, d8, d10, eta0, eta2, eta3, eta4;
-    int i;
+    double norm_a, d4, d6, d8 = 0.0, d10, eta0, eta2 = 0.0, eta3, eta4;
+    int i, k;
 
     for (i = 0; i < n * n; i++)
         abs_a[i] = fabs(a[i]);
@@ -106,28 +106,20 @@ static int pick_pade_structure(int n, double *a, double *a2, double *a4, double 
     eta0 = fmax(d4, d6);
     *s = 0;
 
-    spin(n, abs_a, v, 6);
-    if (eta0 < theta[0] && extra_scaling(largest_entry(n, v) / norm_a / coeff[0], 6) == 0) {
-        *m = 3;
-        return 1;
-    }
-    spin(n, abs_a, v, 4);
-    if (eta0 < theta[1] && extra_scaling(largest_entry(n, v) / norm_a / coeff[1], 10) == 0) {
-        *m = 5;
-        return 1;
-    }
-    multiply(n, a4, a4, a8);
-    d8 = pow(norm1(n, a8), 0.125);
-    eta2 = fmax(d6, d8);
-    spin(n, abs_a, v, 4);
-    if (eta2 < theta[2] && extra_scaling(largest_entry(n, v) / norm_a / coeff[2], 14) == 0) {
-        *m = 7;
-        return 1;
-    }
-    spin(n, abs_a, v, 4);
-    if (eta2 < theta[3] && extra_scaling(largest_entry(n, v) / norm_a / coeff[3], 18) == 0) {
-        *m = 9;
-        return 1;
+    /* Pade orders 3, 5, 7 and 9 in turn, each with |A|^(2m+1)'s column sums: v spun on by 6, then 4 */
+    for (k = 0; k < 4; k++) {
+        int order = 3 + 2 * k;
+        if (k == 2) {
+            multiply(n, a4, a4, a8);
+            d8 = pow(norm1(n, a8), 0.125);
+            eta2 = fmax(d6, d8);
+        }
+        spin(n, abs_a, v, k == 0 ? 6 : 4);
+        if ((k < 2 ? eta0 : eta2) < theta[k]
+            && extra_scaling(largest_entry(n, v) / norm_a / coeff[k], 2.0 * order) == 0) {
+            *m = order;
+            return 1;
+        }
     }
 
     multiply(n, a4, a6, a10);

@@ -66,8 +66,7 @@ class StateBuffer(ctypes.Structure):
 class Native:
     """One instance of a native model, driven through the back-end interface of fmu_layer.h."""
 
-    _TYPES = {"Real": (ctypes.c_double, "real"), "Integer": (ctypes.c_int, "integer"),
-              "Boolean": (ctypes.c_int, "boolean")}
+    _TYPES = {"Real": (ctypes.c_double, 0), "Integer": (ctypes.c_int, 1), "Boolean": (ctypes.c_int, 2)}  # VariableType
 
     def __init__(self, library: ctypes.CDLL, variables: dict):
         self.lib, self.variables = library, variables
@@ -83,10 +82,10 @@ class Native:
 
     def _call(self, verb: str, name: str, value=None):
         variable = self.variables[name]
-        c_type, suffix = self._TYPES[variable.type]
+        c_type, type_code = self._TYPES[variable.type]
         vr = (ctypes.c_uint * 1)(variable.valueReference)
         buffer = (c_type * 1)() if value is None else (c_type * 1)(value)
-        status = getattr(self.lib, f"model_{verb}_{suffix}")(self.handle, vr, ctypes.c_size_t(1), buffer)
+        status = getattr(self.lib, f"model_{verb}")(self.handle, type_code, vr, ctypes.c_size_t(1), buffer)
         return status, buffer[0]
 
     def set(self, **values) -> None:
@@ -195,15 +194,15 @@ class Twins:
     def set_inputs(self, **values) -> None:
         vrs = (ctypes.c_uint * len(values))(*(self.c.variables[k].valueReference for k in values))
         numbers = (ctypes.c_double * len(values))(*values.values())
-        assert self.c.lib.model_set_real(self.c.handle, vrs, ctypes.c_size_t(len(values)), numbers) == 1
+        assert self.c.lib.model_set(self.c.handle, 0, vrs, ctypes.c_size_t(len(values)), numbers) == 1
         for key, value in values.items():
             setattr(self.py, key, value)
 
     def compare(self) -> dict:
         """Both twins' outputs now, as the Python twin gives them; records the largest
         difference of each (relative where the value exceeds 1)."""
-        assert self.c.lib.model_get_real(self.c.handle, self._output_vrs, ctypes.c_size_t(len(self.outputs)),
-                                         self._output_values) == 1, self.c.log()
+        assert self.c.lib.model_get(self.c.handle, 0, self._output_vrs, ctypes.c_size_t(len(self.outputs)),
+                                    self._output_values) == 1, self.c.log()
         values = {}
         for name, ours, getter in zip(self.outputs, self._output_values, self._getters):
             theirs = float(getter())

@@ -19,42 +19,20 @@ static void check(int ok, const char *what)
     }
 }
 
-/* Through the accessors of the types the model has variables of: it defines no others. */
 static void set_and_get_all(void *model, int set)
 {
     size_t i;
     for (i = 0; i < MODEL_N_VARIABLES; i++) {
         const Variable *v = &MODEL_VARIABLES[i];
         int settable = set && (v->causality == CAUSALITY_INPUT || v->causality == CAUSALITY_PARAMETER);
-        switch (v->type) {
-        case VAR_REAL: {
-            double value;
-            check(model_get_real(model, &v->vr, 1, &value), v->name);
-            if (settable)
-                check(model_set_real(model, &v->vr, 1, &value), v->name);
-            break;
-        }
-#if MODEL_HAS_INTEGER
-        case VAR_INTEGER: {
-            int value;
-            check(model_get_integer(model, &v->vr, 1, &value), v->name);
-            if (settable)
-                check(model_set_integer(model, &v->vr, 1, &value), v->name);
-            break;
-        }
-#endif
-#if MODEL_HAS_BOOLEAN
-        case VAR_BOOLEAN: {
-            int value;
-            check(model_get_boolean(model, &v->vr, 1, &value), v->name);
-            if (settable)
-                check(model_set_boolean(model, &v->vr, 1, &value), v->name);
-            break;
-        }
-#endif
-        default: /* no native model has Strings */
-            break;
-        }
+        double real;
+        int whole;
+        void *value = v->type == VAR_REAL ? (void *)&real : &whole;
+        if (v->type == VAR_STRING) /* no native model has Strings */
+            continue;
+        check(model_get(model, v->type, &v->vr, 1, value), v->name);
+        if (settable)
+            check(model_set(model, v->type, &v->vr, 1, value), v->name);
     }
 }
 
