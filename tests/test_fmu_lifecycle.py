@@ -371,6 +371,7 @@ PROBE_HOST = textwrap.dedent("""
     del log[:]
     out["state"] = [status_of(fmu.getFMUstate), [m for s, c, m in log if s >= 3]]
     fresh()
+    fmu.setInteger([vr["fail_step"]], [3])
     for k in range(3):
         fmu.doStep(k * 1e-3, 1e-3)
     out["failing_step"] = status_of(fmu.doStep, 3e-3, 1e-3)

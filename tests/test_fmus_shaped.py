@@ -98,8 +98,9 @@ def test_parameters_change_the_design(fmu):
     ("F_peak", -0.05, r"F_peak = -0.05 N is out of range"),
     ("x_f", 0.0, r"x_f = 0 m is out of range; allowed: \(0, inf\] m"),
     ("mass", -1.0, r"mass = -1 kg is out of range; allowed: \(0, inf\] kg"),
-    ("omega_0", 0.0, r"omega_0 = 0 rad/s is out of range; allowed: \(0, inf\] rad/s"),
-    ("rho", -1.0, r"rho = -1 1 is out of range; allowed: \[0, inf\] 1"),
+    ("omega_0", 0.0, r"omega_0 = 0 rad/s is out of range; allowed: \(0, 10000\] rad/s"),
+    ("omega_0", 2e4, r"omega_0 = 20000 rad/s is out of range; allowed: \(0, 10000\] rad/s"),
+    ("rho", -1.0, r"rho = -1 1 is out of range; allowed: \[0, 1e\+06\] 1"),
 ])
 def test_bad_parameters_are_refused_naming_the_range(fmu, parameter, value, message):
     system = System({"ref": Component(fmu, {parameter: value})}, [])

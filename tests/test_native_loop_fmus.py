@@ -92,7 +92,7 @@ def test_each_native_loop_fmu_is_valid_and_declares_the_python_loop_fmus_variabl
     assert {n for n in names if n.startswith("binaries/")} == {f"binaries/{p}/{name}{s}" for p, s in platforms.items()}
     listed = ours.buildConfigurations[0].sourceFileSets[0].sourceFiles
     models = {Path(c.fmu).stem for c in BY_NAME[name].system().components.values()}
-    assert set(listed) == {"fmi2_layer.c", "layer_core.c", "closed_loop.c", "native_math.c",
+    assert set(listed) == {"fmi2_layer.c", "layer_core.c", "layer_services.c", "closed_loop.c", "native_math.c",
                            *(f"component_{m}.c" for m in models),
                            *(["pid_law.c"] if models & {"PIDController", "CrossCoupledController"} else [])}
     assert all(f"sources/{f}" in names for f in listed)
