@@ -174,7 +174,9 @@ def build_fmi3_fmu(fmi2_fmu: Path, output: Path, platforms: tuple[str, ...]) -> 
     fmi2_root = ET.fromstring(fmi2_description)
     token = instantiation_token(fmi2_root.get("guid"), sources)
     identifier = fmi2_root.find("CoSimulation").get("modelIdentifier")
-    sources["model_info.h"] = variable_table_header(table_description(fmi2_description, token)).encode()
+    # a single model runs on table_model.c, which reads the tables of its variables and state too
+    sources["model_info.h"] = variable_table_header(table_description(fmi2_description, token),
+                                                    native=native.TABLE_MODEL[0].name in sources).encode()
     # the top-level C files only, as the FMI 2.0 archive lists them: a loop's component twins in
     # their folders are included by its component_<Model>.c units
     sources["buildDescription.xml"] = build_description(identifier, sorted(name for name in sources if "/" not in name))

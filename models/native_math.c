@@ -63,18 +63,22 @@ static double largest_entry(int n, const double *v)
     return largest;
 }
 
-/* max(ceil(log2(ratio) / order), 0): the extra scaling the truncation error bound asks for.
- * A nilpotent matrix gives ratio 0, log2 -inf: no extra scaling. */
+#define MAX_SCALING 1100 /* squarings: 2^-1100 of any finite norm is below the smallest double */
+
+/* max(ceil(log2(ratio) / order), 0): the extra scaling the truncation error bound asks for, or
+ * MAX_SCALING + 1 when ratio is infinite or needs more (scipy's int() of it raises there). A
+ * nilpotent matrix gives ratio 0, log2 -inf: no extra scaling. */
 static int extra_scaling(double ratio, double order)
 {
     double steps = log2(ratio) / order;
-    return steps > 0.0 ? (int)ceil(steps) : 0;
+    return !(steps > 0.0) ? 0 : steps <= MAX_SCALING ? (int)ceil(steps) : MAX_SCALING + 1;
 }
 
 /* The Pade order m and scaling s for a; fills a2, a4, a6 and a8 (m = 9) as the orders need them
- * and scales a, a2, a4, a6 by 2^-s, 4^-s, 16^-s, 64^-s when s > 0. */
-static void pick_pade_structure(int n, double *a, double *a2, double *a4, double *a6, double *a8,
-                                int *m, int *s)
+ * and scales a, a2, a4, a6 by 2^-s, 4^-s, 16^-s, 64^-s when s > 0. 0 when a's norms are too large
+ * for any scaling (an infinite norm: scipy raises OverflowError there). */
+static int pick_pade_structure(int n, double *a, double *a2, double *a4, double *a6, double *a8,
+                               int *m, int *s)
 {
     static const double theta[5] = {1.495585217958292e-002, 2.539398330063230e-001,
                                     9.504178996162932e-001, 2.097847961257068e+000, 4.25};
@@ -84,8 +88,8 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
                              u * 5914384781877411840000.0,
                              u * 113250775606021113483283660800000000.0};
     double abs_a[N2], v[EXPM_MAX_N], a10[N2];
-    double norm_a, d4, d6, d8, d10, eta0, eta2, eta3, eta4;
-    int i;
+    double norm_a, d4, d6, d8 = 0.0, d10, eta0, eta2 = 0.0, eta3, eta4;
+    int i, k;
 
     for (i = 0; i < n * n; i++)
         abs_a[i] = fabs(a[i]);
@@ -102,28 +106,20 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     eta0 = fmax(d4, d6);
     *s = 0;
 
-    spin(n, abs_a, v, 6);
-    if (eta0 < theta[0] && extra_scaling(largest_entry(n, v) / norm_a / coeff[0], 6) == 0) {
-        *m = 3;
-        return;
-    }
-    spin(n, abs_a, v, 4);
-    if (eta0 < theta[1] && extra_scaling(largest_entry(n, v) / norm_a / coeff[1], 10) == 0) {
-        *m = 5;
-        return;
-    }
-    multiply(n, a4, a4, a8);
-    d8 = pow(norm1(n, a8), 0.125);
-    eta2 = fmax(d6, d8);
-    spin(n, abs_a, v, 4);
-    if (eta2 < theta[2] && extra_scaling(largest_entry(n, v) / norm_a / coeff[2], 14) == 0) {
-        *m = 7;
-        return;
-    }
-    spin(n, abs_a, v, 4);
-    if (eta2 < theta[3] && extra_scaling(largest_entry(n, v) / norm_a / coeff[3], 18) == 0) {
-        *m = 9;
-        return;
+    /* Pade orders 3, 5, 7 and 9 in turn, each with |A|^(2m+1)'s column sums: v spun on by 6, then 4 */
+    for (k = 0; k < 4; k++) {
+        int order = 3 + 2 * k;
+        if (k == 2) {
+            multiply(n, a4, a4, a8);
+            d8 = pow(norm1(n, a8), 0.125);
+            eta2 = fmax(d6, d8);
+        }
+        spin(n, abs_a, v, k == 0 ? 6 : 4);
+        if ((k < 2 ? eta0 : eta2) < theta[k]
+            && extra_scaling(largest_entry(n, v) / norm_a / coeff[k], 2.0 * order) == 0) {
+            *m = order;
+            return 1;
+        }
     }
 
     multiply(n, a4, a6, a10);
@@ -131,6 +127,8 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     eta3 = fmax(d8, d10);
     eta4 = fmin(eta2, eta3);
     *s = extra_scaling(eta4 / theta[4], 1.0);
+    if (*s > MAX_SCALING)
+        return 0;
     if (*s != 0) {
         double scale = pow(2.0, -*s);
         for (i = 0; i < n * n; i++)
@@ -142,6 +140,8 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
     }
     spin(n, abs_a, v, 8);
     *s += extra_scaling(largest_entry(n, v) / norm_a / coeff[4], 26.0);
+    if (*s > MAX_SCALING)
+        return 0;
     *m = 13;
     if (*s != 0) {
         double s0 = pow(2.0, -*s), s1 = pow(4.0, -*s), s2 = pow(16.0, -*s), s3 = pow(64.0, -*s);
@@ -152,6 +152,7 @@ static void pick_pade_structure(int n, double *a, double *a2, double *a4, double
             a6[i] *= s3;
         }
     }
+    return 1;
 }
 
 /* Solve (in place) lhs X = rhs for X (n x n), Gaussian elimination with partial pivoting. */
@@ -315,8 +316,7 @@ int expm_matrix(int n, const double *a, double *result)
     }
 
     memcpy(scaled, a, (size_t)(n * n) * sizeof *a);
-    pick_pade_structure(n, scaled, a2, a4, a6, a8, &m, &s);
-    if (!pade(n, m, scaled, a2, a4, a6, a8, result))
+    if (!pick_pade_structure(n, scaled, a2, a4, a6, a8, &m, &s) || !pade(n, m, scaled, a2, a4, a6, a8, result))
         return 0;
 
     if (s != 0 && (lower == 0 || upper == 0)) {
@@ -619,76 +619,12 @@ double python_mod(double x, double y)
     return mod;
 }
 
-/* ---------------------------------------------------------------------------------------------
- * Saved states: byte by byte, so the payload is little-endian on any host.
- * ------------------------------------------------------------------------------------------- */
-
-static int put_bits(StateBuffer *buffer, uint64_t bits, int bytes)
+int check_sample_time(const Instance *instance, double step_size, double sample_time)
 {
-    unsigned char out[8];
-    int i;
-    for (i = 0; i < bytes; i++)
-        out[i] = (unsigned char)(bits >> (8 * i));
-    return state_append(buffer, out, (size_t)bytes);
-}
-
-static uint64_t get_bits(StateReader *reader, int bytes)
-{
-    uint64_t bits = 0;
-    int i;
-    if (reader->position + (size_t)bytes > reader->size)
-        return 0; /* callers check the size first; never reads past the payload */
-    for (i = 0; i < bytes; i++)
-        bits |= (uint64_t)reader->data[reader->position + (size_t)i] << (8 * i);
-    reader->position += (size_t)bytes;
-    return bits;
-}
-
-int state_put_double(StateBuffer *buffer, double value)
-{
-    uint64_t bits;
-    memcpy(&bits, &value, sizeof bits);
-    return put_bits(buffer, bits, 8);
-}
-
-int state_put_int(StateBuffer *buffer, int32_t value)
-{
-    return put_bits(buffer, (uint64_t)(uint32_t)value, 4);
-}
-
-double state_get_double(StateReader *reader)
-{
-    uint64_t bits = get_bits(reader, 8);
-    double value;
-    memcpy(&value, &bits, sizeof value);
-    return value;
-}
-
-int32_t state_get_int(StateReader *reader)
-{
-    uint32_t bits = (uint32_t)get_bits(reader, 4);
-    return bits <= INT32_MAX ? (int32_t)bits : -(int32_t)(UINT32_MAX - bits) - 1;
-}
-
-int state_check_size(const Instance *instance, const char *model, size_t expected, size_t size)
-{
-    if (size != expected) {
-        layer_log(instance, 3, "%s state: expected %lu bytes, got %lu", model,
-                  (unsigned long)expected, (unsigned long)size);
+    if (fabs(step_size - sample_time) > 1e-9 * sample_time) {
+        layer_log(instance, 3, "communication step %g s differs from sample_time = %g s, the step the "
+                  "controller is discretised at; set sample_time to the communication step", step_size, sample_time);
         return 0;
     }
-    return 1;
-}
-
-int state_check_finite(const Instance *instance, const char *model, const double *values,
-                       const char *const names[], int count)
-{
-    int i;
-    for (i = 0; i < count; i++)
-        if (!isfinite(values[i])) {
-            layer_log(instance, 3, "%s state: %s = %g is not finite; no %s has it", model,
-                      names[i], values[i], model);
-            return 0;
-        }
     return 1;
 }

@@ -19,42 +19,20 @@ static void check(int ok, const char *what)
     }
 }
 
-/* Through the accessors of the types the model has variables of: it defines no others. */
 static void set_and_get_all(void *model, int set)
 {
     size_t i;
     for (i = 0; i < MODEL_N_VARIABLES; i++) {
         const Variable *v = &MODEL_VARIABLES[i];
         int settable = set && (v->causality == CAUSALITY_INPUT || v->causality == CAUSALITY_PARAMETER);
-        switch (v->type) {
-        case VAR_REAL: {
-            double value;
-            check(model_get_real(model, &v->vr, 1, &value), v->name);
-            if (settable)
-                check(model_set_real(model, &v->vr, 1, &value), v->name);
-            break;
-        }
-#if MODEL_HAS_INTEGER
-        case VAR_INTEGER: {
-            int value;
-            check(model_get_integer(model, &v->vr, 1, &value), v->name);
-            if (settable)
-                check(model_set_integer(model, &v->vr, 1, &value), v->name);
-            break;
-        }
-#endif
-#if MODEL_HAS_BOOLEAN
-        case VAR_BOOLEAN: {
-            int value;
-            check(model_get_boolean(model, &v->vr, 1, &value), v->name);
-            if (settable)
-                check(model_set_boolean(model, &v->vr, 1, &value), v->name);
-            break;
-        }
-#endif
-        default: /* no native model has Strings */
-            break;
-        }
+        double real;
+        int whole;
+        void *value = v->type == VAR_REAL ? (void *)&real : &whole;
+        if (v->type == VAR_STRING) /* no native model has Strings */
+            continue;
+        check(model_get(model, v->type, &v->vr, 1, value), v->name);
+        if (settable)
+            check(model_set(model, v->type, &v->vr, 1, value), v->name);
     }
 }
 
@@ -75,8 +53,8 @@ int main(void)
         check(model_do_step(model, k * 1e-3, 1e-3), "step");
     }
     check(model_save_state(model, &state), "save state");
-    check(!model_load_state(model, state.data, state.size - 1), "refuse a truncated state");
-    check(model_load_state(model, state.data, state.size), "load state");
+    check(!model_load_state(model, state.data, state.size - 1, 2.1), "refuse a truncated state");
+    check(model_load_state(model, state.data, state.size, 2.1), "load state");
     set_and_get_all(model, 0);
     free(state.data);
     model_free(model);
