@@ -20,6 +20,8 @@ Rows, each against its target:
      that one FMU) and by fmpy's simulate_fmu, vs the numpy loop over the same steps (10x faster);
      with fmpy's own cost of the run (every doStep and getReal a C no-op), the best any FMU
      could reach through it
+  9. ShapedReference's initialisation (its design of eq. 11) at the ends of its parameter ranges,
+     native and Python: the work is bounded by the ranges (under 100 ms native, 1 s Python)
   8. what a master's FMU call costs: the ctypes floor (an fmi2GetReal of no values from Python,
      the layer's state check only: what a master stepping in Python pays at the least) and our
      master's stepping time per fmi2 call over paper 000's loop of native FMUs (its stepping
@@ -310,6 +312,45 @@ def tuning() -> list[tuple]:
              f"objective {result.objective:.4g}: {result.message}")]
 
 
+#: ShapedReference parameters at the ends of their declared ranges (the costliest designs)
+SHAPED_LIMITS = ({"n": 100, "n_terms": 20, "rho": 1e6}, {"n": 100, "n_terms": 20, "omega_0": 1e4},
+                 {"n": 100, "n_terms": 20, "rho": 0.0, "gamma": 99.0})
+
+
+def _shaped_initialisation_s(path: Path, parameters: dict) -> float:
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    description = read_model_description(str(path))
+    variables = {v.name: v for v in description.modelVariables}
+    slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(path)),
+                      modelIdentifier=description.coSimulation.modelIdentifier, instanceName="limits")
+    slave.instantiate()
+    for name, value in parameters.items():
+        setter = slave.setInteger if variables[name].type == "Integer" else slave.setReal
+        setter([variables[name].valueReference], [value])
+    slave.setupExperiment(startTime=0.0)
+    started = time.perf_counter()
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    elapsed = time.perf_counter() - started
+    slave.freeInstance()
+    return elapsed
+
+
+def shaped_design_limits(repeat: int) -> list[tuple]:
+    rows = []
+    for flavour, folder, limit in (("native", ROOT / "fmus" / "native", 0.1), ("Python", ROOT / "fmus", 1.0)):
+        # each repeat a rho of its own: the Python flavour keeps the designs of a process cached
+        worst = max(min(_shaped_initialisation_s(folder / "ShapedReference.fmu",
+                                                 {**limits, "rho": limits.get("rho", 100.0) * (1 - 1e-6 * k)})
+                        for k in range(repeat)) for limits in SHAPED_LIMITS)
+        rows.append((f"ShapedReference initialisation at its ranges' ends, {flavour} (s)", worst, f"< {limit:g} s",
+                     worst < limit, f"the slowest of {len(SHAPED_LIMITS)} corners (n = 100, n_terms = 20; rho, "
+                                    "omega_0, gamma at their ends), best of the repeats"))
+    return rows
+
+
 def memory(long_steps: int) -> list[tuple]:
     environment = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT / "pysrc"), *filter(None, [os.environ.get("PYTHONPATH")])])}
@@ -342,7 +383,7 @@ def main() -> None:
     args = parser.parse_args()
     load_before = os.getloadavg()
     rows = single_fmu(args.repeat) + paper_loops(args.repeat) + sweeps(args.sweep_samples)
-    rows += tuning() + memory(args.memory_steps) + native_flavour(args.repeat)
+    rows += tuning() + memory(args.memory_steps) + native_flavour(args.repeat) + shaped_design_limits(args.repeat)
     load_after = os.getloadavg()
     print(f"servo-fmu benchmarks, {time.strftime('%Y-%m-%d %H:%M')}, {machine()}")
     print(f"load average (1, 5, 15 min) before: {', '.join(f'{x:.2f}' for x in load_before)}; "
