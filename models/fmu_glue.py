@@ -142,11 +142,12 @@ class StateError(ValueError):
 
 # A saved state's payload, for both flavours (the native one is fmi_export/table_model.c), after
 # the layer's header (fmi_export/layer_core.c: format mark, model, GUID, machine state, time, checksum):
-#   u64 flags (bit 0: the model was derived and its internal state follows), f64 start time,
+#   u64 flags (bit 0: the model was derived and its internal state follows; bit 1: in
+#   initialisation; bit 2: initialised), f64 start time,
 #   each input and parameter in the variable table's order (Real f64, Integer and Boolean i64),
 #   then, when derived, each State in its declared order: u64 count, count values (f64; an index
 #   i64). Little-endian whatever the platform.
-_DERIVED = 1
+_DERIVED, _INITIALISING, _INITIALISED = 1, 2, 4
 
 
 class _Reader:
@@ -290,7 +291,9 @@ class ServoSlave(Fmi2Slave):
 
     def state_payload(self) -> bytes:
         """The saved state's payload: see the format above."""
-        parts = [struct.pack("<Qd", _DERIVED if self._derived else 0, self._start_time)]
+        flags = ((_DERIVED if self._derived else 0) | (_INITIALISING if self._initialising else 0)
+                 | (_INITIALISED if self._initialised else 0))
+        parts = [struct.pack("<Qd", flags, self._start_time)]
         for var in self._saved_variables():
             value = getattr(self, var.name)
             parts.append(struct.pack("<d", value) if isinstance(var.start, float) else struct.pack("<q", int(value)))
@@ -318,11 +321,11 @@ class ServoSlave(Fmi2Slave):
             raise
 
     def _read_payload(self, data: bytes):
-        """(values, state, extra, derived, start time) of a payload, every value checked."""
+        """(values, state, extra, flags, start time) of a payload, every value checked."""
         model = type(self).__name__
         reader = _Reader(data, model)
         flags, start_time = reader.take("<Qd", "the flags and the start time")
-        if flags & ~_DERIVED:
+        if flags & ~(_DERIVED | _INITIALISING | _INITIALISED) or (flags & _INITIALISING and flags & _INITIALISED):
             raise StateError(f"{model} state: flags {flags:#x} are not a saved state's")
         if not math.isfinite(start_time):
             raise StateError(f"{model} state: start time {start_time} is not finite")
@@ -361,7 +364,7 @@ class ServoSlave(Fmi2Slave):
                 saved_state[item.name] = numbers.tolist()[0] if item.size is None else numbers.tolist()
             extra = self._read_extra(reader)
         reader.done()
-        return values, saved_state, extra, bool(flags & _DERIVED), start_time
+        return values, saved_state, extra, flags, start_time
 
     def _read_extra(self, reader: "_Reader"):
         """What _extra_payload wrote, checked as far as it can be before the model is derived."""
@@ -376,12 +379,13 @@ class ServoSlave(Fmi2Slave):
             return 1
         return item.size if isinstance(item.size, int) else int(values[item.size])
 
-    def _apply(self, values, saved_state, extra, derived, start_time, time) -> None:
+    def _apply(self, values, saved_state, extra, flags, start_time, time) -> None:
         for name, value in values.items():
             setattr(self, name, value)
         self._start_time, self._time = start_time, time
+        self._initialising, self._initialised = bool(flags & _INITIALISING), bool(flags & _INITIALISED)
         self._derived = False
-        if not derived:
+        if not flags & _DERIVED:
             for var in self.variables:
                 if var.is_output:
                     setattr(self, var.name, var.start)
