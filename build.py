@@ -18,9 +18,13 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import hashlib
 import json
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
@@ -32,6 +36,7 @@ NATIVE_FMUS = FMUS / "native"
 NATIVE_HASHES = NATIVE_FMUS / ".build-hashes.json"
 FMI3_FMUS = NATIVE_FMUS / "fmi3"
 FMI3_HASHES = FMI3_FMUS / ".build-hashes.json"
+LOOP_HASHES_FILE = ".loop-hashes.json"
 
 
 def _model_class(tree: ast.Module) -> str | None:
@@ -190,17 +195,13 @@ def build_native_loops(force: bool = False) -> list[Path]:
     FMU and its components' C twins."""
     from fmi_export import native
 
-    sys.path.insert(0, str(ROOT / "pysrc"))
-    try:
-        from cosim.loop_fmus import LOOP_FMU_FILES
-    finally:
-        sys.path.remove(str(ROOT / "pysrc"))
+    loop_fmu_files = _package().LOOP_FMU_FILES
     platforms = _native_platforms()
     twins = {model_class_name(s): s.with_suffix(".c") for s in model_scripts() if s.with_suffix(".c").exists()}
     return [_rebuilt(NATIVE_HASHES, loop.stem, NATIVE_FMUS / loop.name, native.loop_inputs(loop, FMUS, twins),
                      platforms, lambda: native.build_native_loop_fmu(loop, FMUS, twins, NATIVE_FMUS / loop.name,
                                                                      platforms), force)
-            for loop in (FMUS / name for name in LOOP_FMU_FILES)]
+            for loop in (FMUS / name for name in loop_fmu_files)]
 
 
 def build_fmi3(native_fmus: list[Path], force: bool = False) -> list[Path]:
@@ -220,13 +221,101 @@ def _validate(fmu: Path) -> list[str]:
     return validate_fmu(str(fmu))
 
 
-def build_loops() -> list[Path]:
-    """The papers' closed loops as loop FMUs (fmus/<Loop>.fmu) on the models of the single FMUs."""
+def _package():
+    """The source tree's own package (pysrc/cosim): what the loop FMUs pack (their Systems) is
+    defined there. Only its pure-Python modules are imported, so a tree that was never installed
+    (no compiled cosim._stepping) builds too."""
     sys.path.insert(0, str(ROOT / "pysrc"))
     try:
-        from cosim.loop_fmus import build_loop_fmus
+        import cosim.loop_fmus
     finally:
         sys.path.remove(str(ROOT / "pysrc"))
+    return cosim.loop_fmus
+
+
+@contextlib.contextmanager
+def _package_fmus(fmu_dir: Path):
+    """The package's loops take their FMUs from fmu_dir, Python flavour, while the loop FMUs are
+    built (not from a $COSIM_FMU_DIR or $COSIM_FLAVOUR of the caller's)."""
+    saved = {name: os.environ.get(name) for name in ("COSIM_FMU_DIR", "COSIM_FLAVOUR")}
+    os.environ.update(COSIM_FMU_DIR=str(fmu_dir), COSIM_FLAVOUR="python")
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def build_loop_fmu(loop, source: str, output: Path, build_dir: Path) -> Path:
+    """Write the loop FMU ``loop`` (a ``cosim.loop_fmus.LoopFMU``) to output: its model's source
+    (``loop_module``) built with pythonfmu on the package's FMI layer."""
+    from fmpy.validation import validate_fmu
+    from pythonfmu import FmuBuilder
+
+    with tempfile.TemporaryDirectory(prefix="loop_fmu_") as work:
+        script = Path(work) / f"{loop.name}.py"
+        script.write_text(source)
+        sys.path.insert(0, str(MODELS))
+        try:
+            fmu = FmuBuilder.build_FMU(script, dest=work, project_files=sorted(set(local_imports(script))),
+                                       needsExecutionTool="true", canGetAndSetFMUstate="true",
+                                       canSerializeFMUstate="true")
+        finally:
+            sys.path.remove(str(MODELS))
+        _export_layer().repair_fmu(fmu, build_dir)
+        problems = validate_fmu(str(fmu))
+        if problems:
+            raise SystemExit(f"build.py: {loop.name}.fmu is not valid:\n  " + "\n  ".join(problems))
+        shutil.move(str(fmu), str(output))
+    return output
+
+
+def _loop_input_hash(source: str, fmu_dir: Path, loop_fmu_files) -> str:
+    """Everything a loop FMU is made of: its model's source (the System compiled in), the models'
+    sources (closed_loop.py among them) and the single FMUs (their models and the FMI layer)."""
+    digest = hashlib.sha256(source.encode())
+    for script in sorted(MODELS.glob("*.py")):
+        digest.update(script.name.encode())
+        digest.update(script.read_bytes())
+    for fmu in sorted(Path(fmu_dir).glob("*.fmu")):
+        if fmu.name not in loop_fmu_files:
+            digest.update(fmu.name.encode())
+            digest.update(fmu.read_bytes())
+    return digest.hexdigest()
+
+
+def build_loop_fmus(fmu_dir: Path = FMUS, build_dir: Path = NATIVE_BUILD) -> list[Path]:
+    """Build fmu_dir/<Loop>.fmu for every loop of ``cosim.loop_fmus.LOOPS``, over the single FMUs
+    in fmu_dir.
+
+    A loop FMU is rebuilt only when the hash of its inputs (recorded in fmu_dir/.loop-hashes.json)
+    changed, so calling this again after ``build()`` is cheap. Returns the loop FMU paths.
+    """
+    fmu_dir = Path(fmu_dir)
+    loop_fmus = _package()
+    scripts = {model_class_name(script): script for script in model_scripts()}
+    record = fmu_dir / LOOP_HASHES_FILE
+    hashes = json.loads(record.read_text()) if record.exists() else {}
+    built = []
+    with _package_fmus(fmu_dir):
+        for loop in loop_fmus.LOOPS:
+            target = fmu_dir / f"{loop.name}.fmu"
+            source = loop_fmus.loop_module(loop, scripts, fmu_dir)
+            digest = _loop_input_hash(source, fmu_dir, loop_fmus.LOOP_FMU_FILES)
+            if not target.exists() or hashes.get(loop.name) != digest:
+                print(f"building {target}")
+                build_loop_fmu(loop, source, target, build_dir)
+                hashes[loop.name] = digest
+                record.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
+            built.append(target)
+    return built
+
+
+def build_loops() -> list[Path]:
+    """The papers' closed loops as loop FMUs (fmus/<Loop>.fmu) on the models of the single FMUs."""
     return build_loop_fmus(FMUS)
 
 

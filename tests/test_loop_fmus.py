@@ -1,4 +1,4 @@
-"""The papers' main loops as single FMUs (cosim.loop_fmus, models/closed_loop.py).
+"""The papers' main loops as single FMUs (cosim.loop_fmus, built by build.py; models/closed_loop.py).
 
 Each loop FMU validates, runs in fmpy and equals our ordered master over the separate FMUs, sample
 for sample, at the 1 ms step and at a 10 ms communication step (ten internal steps per call); it
@@ -21,7 +21,8 @@ from fmpy import extract, read_csv, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from cosim.loop_fmus import LOOP_FMU_FILES, LOOPS, build_loop_fmus, with_fmu_dir
+from build import build_loop_fmus
+from cosim.loop_fmus import LOOP_FMU_FILES, LOOPS, with_fmu_dir
 from cosim.master import simulate
 
 sys.path.insert(0, str(Path(__file__).parent))

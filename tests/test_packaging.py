@@ -128,3 +128,36 @@ def test_a_wheel_without_the_fmus_is_not_built(tmp_path):
                  cwd=tmp_path)
     assert built.returncode != 0 and not list((tmp_path / "dist").glob("*.whl"))
     assert "FMUs missing in" in built.stderr and "run `python build.py` before building the wheel" in built.stderr
+
+
+def test_the_build_of_a_tree_never_installed_imports_no_compiled_part_of_it(fmu_dir, tmp_path):
+    # `cosim build --source DIR` from a wheel runs DIR/build.py, which takes the loop FMUs'
+    # Systems from DIR/pysrc/cosim: a tree never installed has no compiled cosim._stepping
+    probe = ("import sys\n"
+             "sys.modules['cosim._stepping'] = None  # importing it now raises ImportError\n"
+             "import build\n"
+             "loop_fmus = build._package()\n"
+             "scripts = {build.model_class_name(s): s for s in build.model_scripts()}\n"
+             "with build._package_fmus(build.FMUS):\n"
+             "    sources = [loop_fmus.loop_module(loop, scripts, build.FMUS) for loop in loop_fmus.LOOPS]\n"
+             "print(len(sources), all('class ' + loop.name in text for loop, text in zip(loop_fmus.LOOPS, sources)))\n")
+    run = _run(sys.executable, "-c", probe, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout == "3 True\n"
+
+
+@pytest.mark.slow
+def test_cosim_build_source_from_the_installed_wheel_builds_a_fresh_tree(wheel_venv, tmp_path):
+    # the README's route: a clone (here the tracked files, no FMUs, nothing installed from it)
+    # built by the wheel's cosim, whose FMUs are then used through COSIM_FMU_DIR
+    tree = tmp_path / "clone"
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True)
+    for name in files.stdout.splitlines():
+        if (ROOT / name).is_file():
+            (tree / name).parent.mkdir(parents=True, exist_ok=True)
+            (tree / name).write_bytes((ROOT / name).read_bytes())
+    built = _run(wheel_venv / "cosim", "build", "--source", tree, cwd=tmp_path, timeout=1800)
+    assert built.returncode == 0, built.stderr[-3000:]
+    assert f"set COSIM_FMU_DIR={tree / 'fmus'}" in built.stdout
+    path = _run(wheel_venv / "cosim", "fmu-path", "ShapedPIDLoop", cwd=tmp_path, COSIM_FMU_DIR=str(tree / "fmus"))
+    assert path.returncode == 0 and Path(path.stdout.strip()) == tree / "fmus" / "ShapedPIDLoop.fmu"

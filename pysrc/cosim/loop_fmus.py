@@ -14,23 +14,19 @@ without a one-step delay that makes paper 000's loop diverge; the loop FMU spare
 They replace fmpy's container FMUs, which aborted the host on a bad resource location, hung on a
 huge step, offered no FMU state and carried invalid XML; a loop FMU gets the layer's state
 machine, checks and saved states like any other FMU of the package.
+
+This module says what each loop FMU is (its System, outputs, experiment) and writes its model's
+source; ``build.py`` builds it (``build_loop_fmus``). It needs no compiled part of the package, so
+the build of a source tree can import it before that tree was ever installed.
 """
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import shutil
-import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 from .system import Component, System, evaluation_order, resolved_connections
-
-PACKAGE = Path(__file__).resolve().parent
-HASHES_FILE = ".loop-hashes.json"
 
 
 @dataclass(frozen=True)
@@ -106,22 +102,12 @@ def ordered_connections(system: System) -> list[tuple[str, str]]:
     return [(f"{src.component}.{src.variable}", f"{dst.component}.{dst.variable}") for src, dst in pairs]
 
 
-def _models():
-    """The source tree's build.py and fmi_export, and build.py's view of models/: model class
-    name -> its script."""
-    root = PACKAGE.parents[1]
-    sys.path.insert(0, str(root))
-    try:
-        import build
-        import fmi_export
-    finally:
-        sys.path.remove(str(root))
-    return build, fmi_export, {build.model_class_name(script): script for script in build.model_scripts()}
-
-
-def loop_module(loop: LoopFMU, scripts: dict[str, Path]) -> str:
-    """The Python source of the loop's model: a ClosedLoop subclass with its System compiled in."""
-    system = loop.system()
+def loop_module(loop: LoopFMU, scripts: dict[str, Path], fmu_dir: Path | None = None) -> str:
+    """The Python source of the loop's model: a ClosedLoop subclass with its System compiled in.
+    scripts: model class name -> its file in models/ (the component FMUs' models).
+    fmu_dir: the folder of the component FMUs whose declared dependencies order the connections
+    (default: where the loop's System takes them from)."""
+    system = loop.system() if fmu_dir is None else with_fmu_dir(loop.system(), fmu_dir)
     if system.transformations:
         # the loop passes every connection's value unchanged (ClosedLoop, closed_loop.c)
         raise ValueError(f"loop {loop.name}: its system transforms {', '.join(sorted(system.transformations))}; "
@@ -154,66 +140,3 @@ def loop_module(loop: LoopFMU, scripts: dict[str, Path]) -> str:
         f"    variables = loop_variables(components, {parameters!r}, outputs)",
         "",
     ])
-
-
-def build_loop_fmu(loop: LoopFMU, output: Path, build_dir: Path) -> Path:
-    """Write the loop's FMU to output (its model built with pythonfmu on the package's FMI layer)."""
-    from fmpy.validation import validate_fmu
-    from pythonfmu import FmuBuilder
-
-    build, fmi_export, scripts = _models()
-    with tempfile.TemporaryDirectory(prefix="loop_fmu_") as work:
-        script = Path(work) / f"{loop.name}.py"
-        script.write_text(loop_module(loop, scripts))
-        project = sorted(set(build.local_imports(script)))
-        sys.path.insert(0, str(build.MODELS))
-        try:
-            fmu = FmuBuilder.build_FMU(script, dest=work, project_files=project, needsExecutionTool="true",
-                                       canGetAndSetFMUstate="true", canSerializeFMUstate="true")
-        finally:
-            sys.path.remove(str(build.MODELS))
-        fmi_export.repair_fmu(fmu, build_dir)
-        problems = validate_fmu(str(fmu))
-        if problems:
-            raise RuntimeError(f"{loop.name}.fmu is not valid:\n  " + "\n  ".join(problems))
-        shutil.move(str(fmu), str(output))
-    return output
-
-
-def _input_hash(fmu_dir: Path) -> str:
-    """Everything the loop FMUs are made of: the single FMUs (their models and the FMI layer), the
-    models' sources (closed_loop.py among them) and the package's source (the loop wiring,
-    parameters and designs)."""
-    digest = hashlib.sha256()
-    models = PACKAGE.parents[1] / "models"
-    for source in sorted(PACKAGE.rglob("*.py")) + sorted(models.glob("*.py")):
-        digest.update(source.name.encode())
-        digest.update(source.read_bytes())
-    for fmu in sorted(Path(fmu_dir).glob("*.fmu")):
-        if fmu.name not in LOOP_FMU_FILES:
-            digest.update(fmu.name.encode())
-            digest.update(fmu.read_bytes())
-    return digest.hexdigest()
-
-
-def build_loop_fmus(fmu_dir: Path, build_dir: Path | None = None) -> list[Path]:
-    """Build fmu_dir/<Loop>.fmu for every loop of LOOPS.
-
-    A loop FMU is rebuilt only when the hash of its inputs (recorded in fmu_dir/.loop-hashes.json)
-    changed, so calling this again after ``build.py`` is cheap. Returns the loop FMU paths.
-    """
-    fmu_dir = Path(fmu_dir)
-    build_dir = Path(build_dir) if build_dir else PACKAGE.parents[1] / "build" / "native"
-    record = fmu_dir / HASHES_FILE
-    hashes = json.loads(record.read_text()) if record.exists() else {}
-    digest = _input_hash(fmu_dir)
-    built = []
-    for loop in LOOPS:
-        target = fmu_dir / f"{loop.name}.fmu"
-        if not target.exists() or hashes.get(loop.name) != digest:
-            print(f"building {target}")
-            build_loop_fmu(loop, target, build_dir)
-            hashes[loop.name] = digest
-            record.write_text(json.dumps(hashes, indent=2, sort_keys=True) + "\n")
-        built.append(target)
-    return built

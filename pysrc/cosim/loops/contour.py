@@ -16,13 +16,15 @@ Recorded names: ``ref.xc``, ``ref.yc``, ``ref.theta``, ``ref.path_type``, ``ref.
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping
 
 import numpy as np
 
 from .two_mass import fmu
-from ..master import Result
 from ..system import Component, System, model_description
+
+if TYPE_CHECKING:  # the build imports this module (loop FMUs) in trees without the master's C loop
+    from ..master import Result
 
 #: ContourReference path codes
 PATHS = {"line": 0, "polygon": 1, "circle": 2, "corner": 3}

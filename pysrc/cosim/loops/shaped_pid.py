@@ -16,7 +16,6 @@ from typing import Mapping
 
 from ..design.pid import BENCHMARK, PidDesign, TwoMassDesignPlant, two_mass_plant_parameters
 from .two_mass import fmu
-from ..master import simulate
 from ..system import Component, System
 
 #: ShapedReference parameters of the benchmark (section 4): omega_0 = 1, gamma = 10 %, n = 11,
@@ -32,6 +31,9 @@ def _reference(reference: Mapping[str, object] | None) -> Component:
 def move_time(reference: Mapping[str, object] | None = None, step: float = 1e-3) -> float:
     """T_f (s) of the ShapedReference with these parameters (over BENCHMARK_REFERENCE), read from
     the FMU after initialisation: the stop time a run needs is known before the run."""
+    # imported here: the build imports this module (loop FMUs) in trees without the master's C loop
+    from ..master import simulate
+
     result = simulate(System({"ref": _reference(reference)}, [], step=step), stop_time=step)
     return float(result["ref.move_time"][0])
 
