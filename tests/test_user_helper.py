@@ -79,3 +79,52 @@ def test_a_missing_fmu_of_your_own_is_named_as_yours(fmu_dir, tmp_path, monkeypa
     with pytest.raises(FileNotFoundError, match=r"^replace_fmu: the FMU file MyController.fmu does not "
                                                 r"exist \(looked at .*/MyController.fmu\)$"):
         replace_fmu(ccc_loop({}, path="circle"), "ctrl", "MyController.fmu")
+
+
+# --- swapping a component: the loop's interface -------------------------------------------------
+
+def test_a_controller_of_the_same_loop_drops_in_without_connections(fmu_dir):
+    from cosim.master import simulate
+    from cosim.system import Component, System
+
+    swapped = two_mass_loop("rc").replace("ctrl", Component(fmu("LQController")))
+    by_hand = System(swapped.components, [("ref.r", "ctrl.r"), ("plant.x1", "ctrl.x1"), ("plant.v1", "ctrl.v1"),
+                                          ("plant.x2", "ctrl.x2"), ("plant.v2", "ctrl.v2"), ("ctrl.u", "plant.u")])
+    assert sorted(swapped.connections) == sorted(by_hand.connections)
+    ours, theirs = simulate(swapped, 0.5), simulate(by_hand, 0.5)
+    assert ours.names == theirs.names and (ours.values == theirs.values).all()
+    # and back: the repetitive controller's y is fed from x1 again
+    back = swapped.replace("ctrl", Component(fmu("RepetitiveController")))
+    assert sorted(back.connections) == sorted(two_mass_loop("rc").connections)
+
+
+def test_a_controller_with_other_inputs_is_told_what_it_lacks(fmu_dir):
+    from cosim.system import Component, WiringError
+
+    with pytest.raises(WiringError) as refused:
+        two_mass_loop("rc").replace("ctrl", Component(fmu("CrossCoupledController")))
+    message = str(refused.value)
+    assert message.startswith("CrossCoupledController.fmu cannot replace ctrl (RepetitiveController.fmu): "
+                              "its inputs xc, yc, xp, yp, path_type, theta, R, xc0, yc0 have no source "
+                              "in this loop (it offers ctrl: r <- ref.r, y <- plant.x1, x1 <- plant.x1")
+    assert "the loop reads ctrl.u (into plant.u), which it does not output (its outputs: e" in message
+    assert message.endswith("pass connections=[...] to wire it yourself")
+
+
+def test_an_input_the_replaced_fmu_left_unconnected_may_stay_so(fmu_dir):
+    # the uncoupled contour loop feeds no feedforward into its axis PIDs
+    from cosim.system import Component
+
+    loop = uncoupled_loop(asdict(GAIN_SETS["uncoupled"]), path="line")
+    assert loop.replace("ctrl_x", Component(fmu("PIDController"), {"Kp": 1.0})).connections == loop.connections
+
+
+def test_a_missing_fmu_of_your_own_in_a_component_is_named_without_a_build_hint(fmu_dir, tmp_path):
+    from cosim.master import simulate
+    from cosim.system import Component, System, WiringError
+
+    mine = tmp_path / "Mine.fmu"
+    with pytest.raises(WiringError, match=rf"^FMU file {mine} does not exist \(looked at {mine}\)$"):
+        simulate(System({"mine": Component(mine)}, []), 0.01)
+    with pytest.raises(WiringError, match=r"does not exist; the FMUs in .*: ContourLoop, ContourReference"):
+        simulate(System({"ref": Component(fmu("NoSuchReference"))}, []), 0.01)

@@ -5,7 +5,8 @@
                     "ctrl": Component(fmus / "RepetitiveController.fmu", {"c2": 1000.0}),
                     "plant": Component(fmus / "TwoMassPlant.fmu")},
         connections=[("ref.r", "ctrl.r"), ("plant.x1", "ctrl.y"), ("ctrl.u", "plant.u")])
-    system = system.replace("ctrl", Component(fmus / "LQController.fmu"), connections=[...])
+    system = System(..., interfaces={"ctrl": {"r": "ref.r", "y": "plant.x1", "x1": "plant.x1", ...}})
+    system = system.replace("ctrl", Component(fmus / "LQController.fmu"))   # wired by its inputs
 
 ``evaluation_order`` turns the declared output dependencies of the FMUs into the order in which
 outputs are read at one instant, and refuses algebraic loops.
@@ -63,6 +64,8 @@ class System:
         (inputs not listed receive their source's value unchanged).
     start_time, stop_time: the experiment's own duration (s), used by ``simulate`` and written
         into an SSP archive's DefaultExperiment; stop_time None: the caller gives it.
+    interfaces: component name -> the signals the loop offers whatever FMU fills that place,
+        by input name (see ``replace``); the master does not read it.
     """
 
     components: Mapping[str, Component]
@@ -71,14 +74,61 @@ class System:
     transformations: Mapping[str, LinearTransformation] = field(default_factory=dict)
     start_time: float = 0.0
     stop_time: float | None = None
+    interfaces: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
 
     def replace(self, name: str, component: Component, connections=None) -> "System":
-        """The same system with one component swapped (and, optionally, new connections)."""
+        """The same system with the component ``name`` run by ``component`` instead.
+
+        connections None: the new FMU is wired by its variables' names. Each of its inputs is
+        fed from what the loop offers that place: the source of the replaced component's input of
+        that name, or an entry of ``interfaces[name]`` (input name -> ``"component.output"``),
+        so a controller of the same loop drops in with no connections given. An input the loop
+        offers nothing for may stay unconnected only where the replaced FMU had it unconnected
+        too; every output the loop reads from ``name`` must exist. Anything else is a
+        WiringError listing what the new FMU lacks and what the loop offers.
+        connections given: the system's new connections, as they are.
+        """
         if name not in self.components:
             raise WiringError(f"no component named {name!r}; components: {sorted(self.components)}")
         components = {**self.components, name: component}
-        return dataclass_replace(self, components=components,
-                                 connections=self.connections if connections is None else connections)
+        if connections is None:
+            connections = self._rewired(name, component)
+        return dataclass_replace(self, components=components, connections=connections)
+
+    def _rewired(self, name: str, component: Component) -> list[tuple[str, str]]:
+        """The connections with those into ``name`` made for the inputs of ``component``'s FMU."""
+        prefix = f"{name}."
+        old_fmu = self.components[name].fmu
+        old_inputs = {v.name for v in model_description(old_fmu).modelVariables if v.causality == "input"}
+        offered = {dst[len(prefix):]: src for src, dst in self.connections if dst.startswith(prefix)}
+        offered.update(self.interfaces.get(name, {}))
+        variables = model_description(component.fmu).modelVariables
+        inputs = [v.name for v in variables if v.causality == "input"]
+        outputs = {v.name for v in variables if v.causality == "output"}
+        lacking = [i for i in inputs if i not in offered and i not in old_inputs]
+        read = [(src, dst) for src, dst in self.connections
+                if src.startswith(prefix) and src[len(prefix):] not in outputs]
+        if lacking or read:
+            offers = ", ".join(f"{i} <- {src}" for i, src in offered.items()) or "nothing"
+            problems = []
+            if lacking:
+                problems.append(f"its inputs {', '.join(lacking)} have no source in this loop "
+                                f"(it offers {name}: {offers})")
+            if read:
+                problems.append("the loop reads " + ", ".join(f"{src} (into {dst})" for src, dst in read)
+                                + f", which it does not output (its outputs: {', '.join(sorted(outputs))})")
+            raise WiringError(f"{Path(component.fmu).name} cannot replace {name} "
+                              f"({Path(old_fmu).name}): {'; '.join(problems)}; pass connections=[...] "
+                              f"to wire it yourself")
+        wanted = {i: offered[i] for i in inputs if i in offered}
+        kept = []
+        for src, dst in self.connections:
+            if not dst.startswith(prefix):
+                kept.append((src, dst))
+            elif wanted.get(dst[len(prefix):]) == src:  # unchanged: kept in its place
+                kept.append((src, dst))
+                del wanted[dst[len(prefix):]]
+        return kept + [(src, f"{prefix}{i}") for i, src in wanted.items()]
 
 
 class ArchiveError(WiringError):
@@ -200,11 +250,28 @@ def _model_description(path: Path, mtime: float):
                           f"{str(error).splitlines()[0] if str(error) else type(error).__name__}") from None
 
 
+def _missing_fmu(path: Path) -> str:
+    """What to say of an FMU file that is not there: one of the package's FMUs wants building
+    (or another name); a file of the user's own is only named."""
+    from . import fmu_folder
+
+    try:
+        package_folder = fmu_folder.fmu_dir().resolve()
+    except fmu_folder.FmuFolderError as error:
+        return f"FMU file {path} does not exist ({error})"
+    if path.resolve().parent != package_folder:
+        return f"FMU file {path} does not exist (looked at {path.resolve()})"
+    available = fmu_folder.available_fmus()
+    if not available:
+        return f"FMU file {path} does not exist: {fmu_folder.missing_fmus_message()}"
+    return f"FMU file {path} does not exist; the FMUs in {package_folder}: {', '.join(available)}"
+
+
 def model_description(path: Path):
     """The parsed modelDescription of an FMU file (cached while the file is unchanged)."""
     path = Path(path)
     if not path.is_file():
-        raise WiringError(f"FMU file {path} does not exist (run `python build.py` to build the FMUs)")
+        raise WiringError(_missing_fmu(path))
     return _model_description(path.resolve(), path.stat().st_mtime)
 
 
