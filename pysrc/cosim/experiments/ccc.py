@@ -35,7 +35,8 @@ from ..design.ccc_tuning import (CONSTRAINT_TOLERANCE, DEFAULT_BOUNDS,  # noqa: 
 from ..design.kharitonov import PAPER_NAMES  # noqa: E402
 from ..loops.contour import (PLANT_CASES, ccc_loop, contour_error, path_duration,  # noqa: E402
                              radial_error, uncoupled_loop)
-from ..master import Result, on_grid, simulate  # noqa: E402
+from ..master import Result, on_grid  # noqa: E402
+from ..run_settings import simulate  # noqa: E402  (cosim run's --set applied)
 from ..report import Row, number_or_diverges, verdict as paper_verdict  # noqa: E402
 from ..system import System  # noqa: E402
 

@@ -23,7 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 
 from ..design import pid
 from ..loops.shaped_pid import BENCHMARK_REFERENCE, move_time, pid_gains, shaped_pid_loop
-from ..master import Result, on_grid, simulate
+from ..master import Result, on_grid
+from ..run_settings import simulate  # cosim run's --set applied
 from ..report import Row, verdict
 
 TRAVEL_M = BENCHMARK_REFERENCE["x_f"]

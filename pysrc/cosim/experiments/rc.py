@@ -16,7 +16,7 @@ import numpy as np
 from .. import figures, metrics
 from ..design import lq, paper000, table1_readings, two_mass
 from ..loops import two_mass_loop
-from ..master import simulate
+from ..run_settings import simulate  # cosim run's --set applied
 from ..report import Row
 
 PERIOD_S = 2.0          # L of eq. 27

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Mapping
 import numpy as np
 
 from .two_mass import fmu
+from .. import run_settings
 from ..system import Component, System, model_description
 
 if TYPE_CHECKING:  # the build imports this module (loop FMUs) in trees without the master's C loop
@@ -146,12 +147,13 @@ def radial_error(result: Result) -> np.ndarray:
 
 def path_duration(path: str, reference: Mapping[str, float] | None = None) -> float:
     """Time (s) the commanded point takes along ``path``, with the ContourReference start values
-    overridden by ``reference``: the stop time at which a run has covered the whole path."""
+    overridden by ``reference`` (and by a ``cosim run --set ref.NAME=...``): the stop time at
+    which a run has covered the whole path."""
     if path not in PATHS:
         raise ValueError(f"path {path!r} is not one of {sorted(PATHS)}")
     starts = {v.name: float(v.start) for v in model_description(fmu("ContourReference")).modelVariables
               if v.name in _REFERENCE}
-    values = {**starts, **(reference or {})}
+    values = run_settings.parameters_of("ref", fmu("ContourReference"), {**starts, **(reference or {})})
     speed = values["feedrate"] * 1000.0 / 60.0
     length = {"line": values["length"], "corner": 2 * values["length"],
               "circle": 2 * math.pi * values["radius"],

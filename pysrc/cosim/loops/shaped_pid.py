@@ -31,8 +31,9 @@ def _reference(reference: Mapping[str, object] | None) -> Component:
 def move_time(reference: Mapping[str, object] | None = None, step: float = 1e-3) -> float:
     """T_f (s) of the ShapedReference with these parameters (over BENCHMARK_REFERENCE), read from
     the FMU after initialisation: the stop time a run needs is known before the run."""
-    # imported here: the build imports this module (loop FMUs) in trees without the master's C loop
-    from ..master import simulate
+    # imported here: the build imports this module (loop FMUs) in trees without the master's C
+    # loop; through run_settings, so that a `cosim run --set ref.x_f=...` moves the stop time too
+    from ..run_settings import simulate
 
     result = simulate(System({"ref": _reference(reference)}, [], step=step), stop_time=step)
     return float(result["ref.move_time"][0])
