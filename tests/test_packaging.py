@@ -75,6 +75,39 @@ def test_the_wheel_carries_every_fmu_and_cosim_finds_them_anywhere(fmu_dir, whee
     assert version.stdout == f"cosim (servo-fmu) {__version__}\n"
     build = _run(wheel_venv / "cosim", "build", cwd=tmp_path)  # no source tree here
     assert build.returncode == 2 and "is not a servo-fmu source tree" in build.stderr
+    example = _run(wheel_venv / "cosim", "example-path", "voltage_step.csv", cwd=tmp_path)
+    assert Path(example.stdout.strip()).read_text() == (ROOT / "examples" / "voltage_step.csv").read_text()
+
+
+def test_export_fmus_from_the_wheel_gives_native_fmus_that_fmpy_info_lists_the_platforms_of(
+        fmu_dir, wheel_venv, tmp_path):
+    run = _run(wheel_venv / "cosim", "export-fmus", "out", "--flavour", "native", cwd=tmp_path)  # an empty folder
+    assert run.returncode == 0, run.stderr
+    copied = sorted((tmp_path / "out").glob("*.fmu"))
+    assert [fmu.name for fmu in copied] == sorted(fmu.name for fmu in (fmu_dir / "native").glob("*.fmu"))
+    lines = run.stdout.splitlines()
+    for fmu in copied:
+        info = _run(wheel_venv / "python", "-m", "fmpy", "info", fmu, cwd=tmp_path)
+        [platforms] = [line.split(None, 1)[1] for line in info.stdout.splitlines() if line.strip().startswith("Platforms")]
+        assert "linux64" in platforms and "c-code" in platforms
+        said = [line for line in lines if line.startswith(f"out/{fmu.name}")]
+        assert said and said[0].endswith(f"FMI 2.0, platforms: {platforms.replace('c-code', 'C sources')}")
+    assert lines[len(copied)] == f"{len(copied)} native FMUs (FMI 2.0 co-simulation) in out"
+    fmi3 = _run(wheel_venv / "cosim", "--flavour", "fmi3", "export-fmus", "out3", cwd=tmp_path)
+    assert fmi3.returncode == 0 and "FMI 3.0, platforms:" in fmi3.stdout
+
+
+def test_the_readme_fmu_alone_lines_work_from_the_wheel(wheel_venv, tmp_path):
+    # as written, in an empty folder, with the wheel's cosim and fmpy on the PATH
+    section = (ROOT / "README.md").read_text().split("### An FMU alone, from the command line", 1)[1]
+    commands = [line.strip().split("   #")[0] for line in section.split("\n#", 1)[0].splitlines()
+                if line.startswith("    fmpy ")]
+    assert len(commands) == 2
+    for command in commands:
+        run = _run("bash", "-e", "-c", command, cwd=tmp_path,
+                   PATH=f"{wheel_venv}{os.pathsep}{os.environ['PATH']}", DISPLAY="")
+        assert run.returncode == 0, run.stderr
+    assert (tmp_path / "ref.png").is_file() and (tmp_path / "step.csv").is_file()
 
 
 @pytest.mark.slow
@@ -111,6 +144,19 @@ def test_an_editable_install_uses_the_source_tree_fmus(fmu_dir, tmp_path):
     venv = fresh_venv(tmp_path / "venv", "-e", ROOT)
     path = _run(venv / "cosim", "fmu-path", "TwoMassPlant", cwd=tmp_path)
     assert path.returncode == 0 and Path(path.stdout.strip()) == fmu_dir / "TwoMassPlant.fmu"
+
+
+@pytest.mark.slow
+def test_an_sdist_of_a_tree_without_the_fmus_is_not_built(tmp_path):
+    # it would carry no FMUs, and no wheel could be built from it
+    tree = tmp_path / "tree"
+    for name in ("setup.py", "pyproject.toml", "README.md", "LICENSE", "build.py", "MANIFEST.in",
+                 "models/two_mass_plant.py", "pysrc/cosim/__init__.py"):
+        (tree / name).parent.mkdir(parents=True, exist_ok=True)
+        (tree / name).write_bytes((ROOT / name).read_bytes())
+    built = _run(sys.executable, "-m", "build", "--sdist", "--outdir", tmp_path / "dist", tree, cwd=tmp_path)
+    assert built.returncode != 0 and not list((tmp_path / "dist").glob("*.tar.gz"))
+    assert "run `python build.py` before building the sdist" in built.stdout + built.stderr
 
 
 @pytest.mark.slow

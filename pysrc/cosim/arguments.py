@@ -109,3 +109,55 @@ def input_file(text: str, what: str) -> Path:
     except OSError as error:
         raise BadInput(f"the {what} {text}: cannot read it ({error.strerror or error})") from None
     return path
+
+
+#: the file in an output folder that a ``cosim run`` writing into it holds locked
+LOCK_FILE = ".cosim-run.lock"
+#: what the experiments write into their folder: reports, tables, trajectories, figures
+OUTPUT_SUFFIXES = (".md", ".json", ".csv", ".png")
+
+
+def claim_folder(folder: Path, option: str = "--out"):
+    """Hold ``folder`` for this process: an exclusive lock on ``folder/.cosim-run.lock``, released
+    when the returned file is closed or the process ends (by any way). Refuses a folder another
+    process holds, naming it, instead of two runs writing one folder's files in turn."""
+    import fcntl
+
+    path = folder / LOCK_FILE
+    try:
+        handle = open(path, "a+")
+    except OSError as error:
+        raise BadInput(f"{option} {folder}: cannot write there ({error.strerror or error}); "
+                       f"allowed: a folder you can create and write") from None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "another process"
+        handle.close()
+        raise BadInput(f"{option} {folder} is in use by another cosim run ({holder}); wait for it "
+                       f"to finish or choose another folder") from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"process {os.getpid()}\n")
+    handle.flush()
+    return handle
+
+
+def writable_outputs(folder: Path, option: str = "--out") -> None:
+    """Refuse, before any work, what is already in ``folder`` under the names of files a run
+    writes there and would stop it at its end: a folder or an unwritable file named like a
+    report, table, trajectory or figure (``metrics.json`` made a folder)."""
+    try:
+        entries = sorted(folder.iterdir())
+    except OSError as error:
+        raise BadInput(f"{option} {folder}: cannot read it ({error.strerror or error})") from None
+    for entry in entries:
+        if entry.suffix.lower() not in OUTPUT_SUFFIXES:
+            continue
+        if entry.is_dir():
+            raise BadInput(f"{option} {folder}: {entry.name} is a folder where the run writes a "
+                           f"file of that name; remove it or choose another folder")
+        if not os.access(entry, os.W_OK):
+            raise BadInput(f"{option} {folder}: {entry.name} exists and is not writable; the run "
+                           f"writes a file of that name")

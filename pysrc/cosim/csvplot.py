@@ -1,4 +1,5 @@
-"""``cosim plot``: a results CSV (``fmpy simulate --output-file``, ``Result.to_csv``) as a PNG.
+"""``cosim plot``: a results CSV (``fmpy simulate --output-file``, ``Result.to_csv``) as a PNG,
+titled with the model that wrote it and each axis with its variable's unit and description.
 
 fmpy's ``--show-plot`` needs a display and its ``plot_result(filename=...)`` needs plotly's
 image export (kaleido), which is not installed; matplotlib, a dependency already, writes the PNG
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
+import textwrap
 from pathlib import Path
 
 from .arguments import BadInput
@@ -54,8 +56,52 @@ def read_columns(path: Path) -> dict[str, list[float]]:
     return columns
 
 
-def plot_csv(source: Path, target: Path, variables: list[str] | None = None) -> Path:
-    """Plot each variable of the CSV ``source`` over time, one axis each, into the PNG ``target``."""
+def _describing_fmu(names: list[str], fmu: Path | None) -> tuple[object | None, str]:
+    """(the modelDescription the columns come from, a note on where it was found). Given no FMU,
+    the package's FMU whose outputs are exactly the CSV's columns (what ``fmpy simulate`` writes
+    by default), if one is."""
+    from . import fmu_folder
+    from .system import WiringError, model_description
+
+    if fmu is not None:
+        try:
+            description = model_description(fmu)
+        except WiringError as error:
+            raise BadInput(f"--fmu {fmu}: {error}") from None
+        unknown = [name for name in names if name not in {v.name for v in description.modelVariables}]
+        if unknown:
+            raise BadInput(f"--fmu {fmu}: {description.modelName} has no variable {unknown[0]!r}; "
+                           f"the CSV's columns are not its results")
+        return description, ""
+    try:
+        candidates = [fmu_folder.fmu(name) for name in fmu_folder.available_fmus()]
+    except fmu_folder.FmuFolderError:
+        candidates = []
+    matches = []
+    for candidate in candidates:
+        description = model_description(candidate)
+        if [v.name for v in description.modelVariables if v.causality == "output"] == names:
+            matches.append(description)
+    if len(matches) == 1:
+        return matches[0], f"units from {matches[0].modelName}.fmu, whose outputs these are"
+    return None, "no units: the columns are not the outputs of one of the package's FMUs; give --fmu"
+
+
+def plot_csv(source: Path, target: Path, variables: list[str] | None = None,
+             fmu: Path | None = None) -> tuple[Path, str]:
+    """``csv_figure`` saved as the PNG ``target``; returns it and the note on the units."""
+    import matplotlib.pyplot as plt
+
+    figure, note = csv_figure(source, variables, fmu)
+    figure.savefig(target, dpi=110)
+    plt.close(figure)
+    return target, note
+
+
+def csv_figure(source: Path, variables: list[str] | None = None, fmu: Path | None = None):
+    """Each variable of the CSV ``source`` over time, one axis each, titled with the model and
+    each axis labelled with its variable's unit (from ``fmu``, or found, see ``_describing_fmu``).
+    Returns the matplotlib figure and a note on where the units came from ("" for ``fmu``)."""
     columns = read_columns(source)
     names = [name for name in columns if name != "time"]
     if variables:
@@ -63,24 +109,33 @@ def plot_csv(source: Path, target: Path, variables: list[str] | None = None) -> 
         if unknown:
             raise BadInput(f"--variables: {source} has no column {unknown[0]!r}; choose from: "
                            f"{', '.join(names)}")
-        names = variables
-    if len(names) > MAX_PLOTTED:
-        raise BadInput(f"{source} has {len(names)} variables; choose at most {MAX_PLOTTED} with "
+    plotted = variables or names
+    if len(plotted) > MAX_PLOTTED:
+        raise BadInput(f"{source} has {len(plotted)} variables; choose at most {MAX_PLOTTED} with "
                        f"--variables")
+    description, note = _describing_fmu(names, fmu)
+    declared = {v.name: v for v in description.modelVariables} if description is not None else {}
     import matplotlib
 
     matplotlib.use("Agg")  # a file, never a window: works without a display
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(len(names), 1, sharex=True, squeeze=False,
-                                figsize=(7.0, 1.2 + 1.6 * len(names)))
-    for axis, name in zip(axes[:, 0], names):
+    figure, axes = plt.subplots(len(plotted), 1, sharex=True, squeeze=False,
+                                figsize=(7.0, 1.4 + 1.6 * len(plotted)))
+    for axis, name in zip(axes[:, 0], plotted):
         axis.plot(columns["time"], columns[name], lw=1.0)
-        axis.set_ylabel(name)
+        variable = declared.get(name)
+        unit = getattr(variable, "unit", None) or ("1" if variable is not None else None)
+        axis.set_ylabel(f"{name} [{unit}]" if unit else name)
+        if variable is not None and variable.description:
+            axis.set_title(variable.description, fontsize=8, loc="left")
         axis.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
-    figure.suptitle(source.name, fontsize=10)
+    if description is not None:
+        title = f"{description.modelName}: {description.description}" if description.description \
+            else description.modelName
+    else:
+        title = f"{', '.join(plotted)} over time"
+    figure.suptitle(textwrap.fill(title, 90), fontsize=10)
     figure.tight_layout()
-    figure.savefig(target, dpi=110)
-    plt.close(figure)
-    return target
+    return figure, note

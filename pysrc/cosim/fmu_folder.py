@@ -8,7 +8,12 @@ The folder, first match wins:
    ``PYTHONPATH=pysrc``), where ``python build.py`` and ``cosim build`` write.
 
 The flavour, ``$COSIM_FLAVOUR`` (``cosim --flavour``): ``python`` (default), the FMUs that run
-their models in Python, or ``native``, their C twins, in the ``native/`` folder beside them.
+their models in Python, or ``native``, their C twins, in the ``native/`` folder beside them. The
+native twins' FMI 3.0 archives (``native/fmi3/``) are for other tools: ``flavour_dir("fmi3")``
+names them, ``cosim export-fmus`` and ``cosim fmu-path`` hand them out; the master runs FMI 2.0.
+
+The example input files of the README (``voltage_step.csv``) are found the same way: installed
+with the package (``cosim/examples/``), else ``examples/`` of the source tree.
 
 When none holds an FMU, ``fmu_dir()`` still answers (3, or 2 outside a source tree) so that a
 missing file can be named; ``missing_fmus_message()`` says what was looked at and what to do.
@@ -21,7 +26,10 @@ from pathlib import Path
 ENVIRONMENT_VARIABLE = "COSIM_FMU_DIR"
 FLAVOUR_VARIABLE = "COSIM_FLAVOUR"
 FLAVOURS = ("python", "native")
+#: the folders of FMUs a tool can be given, by flavour (beneath the FMU folder)
+EXPORT_FLAVOURS = {"python": ".", "native": "native", "fmi3": "native/fmi3"}
 PACKAGE_FMUS = Path(__file__).resolve().parent / "fmus"
+PACKAGE_EXAMPLES = Path(__file__).resolve().parent / "examples"
 _SOURCE_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -61,8 +69,14 @@ def set_flavour(name: str) -> None:
 
 def fmu_dir() -> Path:
     """The folder of the built FMUs of the flavour in use (see the module docstring)."""
-    base = _base_dir()
-    return base / "native" if flavour() == "native" else base
+    return flavour_dir(flavour())
+
+
+def flavour_dir(name: str) -> Path:
+    """The folder of the FMUs of flavour ``name``, one of EXPORT_FLAVOURS."""
+    if name not in EXPORT_FLAVOURS:
+        raise FmuFolderError(f"flavour {name!r} is not one of: {', '.join(EXPORT_FLAVOURS)}")
+    return _base_dir() / EXPORT_FLAVOURS[name]
 
 
 def _base_dir() -> Path:
@@ -84,10 +98,24 @@ def fmu(name: str) -> Path:
     return fmu_dir() / f"{name}.fmu"
 
 
-def available_fmus() -> list[str]:
-    """The names of the FMUs in ``fmu_dir()``, sorted."""
-    folder = fmu_dir()
+def available_fmus(folder: Path | None = None) -> list[str]:
+    """The names of the FMUs in ``folder`` (default ``fmu_dir()``), sorted."""
+    folder = fmu_dir() if folder is None else folder
     return sorted(path.stem for path in folder.glob("*.fmu")) if _has_fmus(folder) else []
+
+
+def examples_dir() -> Path:
+    """The folder of the example input files: the package's own, else the source tree's."""
+    tree = source_tree()
+    if not PACKAGE_EXAMPLES.is_dir() and tree is not None:
+        return tree / "examples"
+    return PACKAGE_EXAMPLES
+
+
+def available_examples() -> list[str]:
+    """The file names in ``examples_dir()``, sorted."""
+    folder = examples_dir()
+    return sorted(path.name for path in folder.iterdir() if path.is_file()) if folder.is_dir() else []
 
 
 def missing_fmus_message() -> str | None:
