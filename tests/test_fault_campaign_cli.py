@@ -23,10 +23,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim import sweep
-from cosim.cli import EXPERIMENTS, LOOPS, RC_CONTROLLERS
+from cosim.cli import EXPERIMENT_COMPONENTS, EXPERIMENTS, LOOPS, RC_CONTROLLERS
+from cosim.fmu_folder import available_examples
+from cosim.run_settings import SETTING_PATTERN
 from cosim.sweep import MAX_SAMPLES, MAX_SEED, SweepPlan, default_workers
 
 FULL = os.environ.get("FAULT_CAMPAIGN") == "full"
+EXAMPLES = available_examples()
 PROBE_TIMEOUT_S = 60  # a refusal takes a fraction of a second; more is a hang
 CAMPAIGN = settings(max_examples=400 if FULL else 30, derandomize=not FULL, deadline=None,
                     database=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -112,6 +115,10 @@ def sweep_faults(tmp: Path):
 
 def run_faults(tmp: Path):
     out = str(tmp / "out")
+
+    def option(name, values, names):
+        return values.map(lambda value: (["run", "rc", "--out", out, name, value], names))
+
     return st.one_of(
         positional_words.filter(lambda name: name not in (*EXPERIMENTS, "all"))
         .map(lambda name: (["run", name, "--out", out], "experiment")),
@@ -121,6 +128,15 @@ def run_faults(tmp: Path):
         .map(lambda name: (["run", name, "--controller", "lq", "--out", out], "--controller")),
         bad_folders(tmp).map(lambda folder: (["run", "rc", "--out", folder], "--out")),
         st.sampled_from(["--bogus", "--out=", "-x"]).map(lambda flag: (["run", "rc", flag], "cosim")),
+        option("--set", positional_words.filter(lambda text: not SETTING_PATTERN.fullmatch(text.strip())),
+               "--set"),
+        option("--set", positional_words.filter(lambda name: name.isascii() and name.isidentifier() and name not in
+                                                 EXPERIMENT_COMPONENTS["rc"]).map(lambda name: f"{name}.m1=1"),
+               "no component"),
+        option("--set", st.one_of(st.floats(max_value=-1e-300), st.sampled_from(["nan", "inf", "-inf", "x", "",
+                                                                                 "1e999", "0", "1 kg"]))
+               .map(lambda value: f"plant.m1={value}"), "plant.m1"),
+        option("--jobs", not_an_integer_in(1, 64), "--jobs"),
     )
 
 
@@ -137,8 +153,13 @@ def other_faults(tmp: Path, fmu_names: list[str]):
         .map(lambda csv: (["plot", csv, str(out / "x.png")], "CSV")),
         st.sampled_from(["", " ", str(tmp), "/dev/null", "/proc", "x" * 300])
         .map(lambda tree: (["build", "--source", tree], "cosim build")),
-        positional_words.filter(lambda name: name not in ("run", "list", "sweep", "export-ssp",
-                                                          "fmu-path", "plot", "build"))
+        positional_words.filter(lambda name: name not in LOOPS).map(lambda name: (["show", name], "loop")),
+        bad_folders(tmp).map(lambda folder: (["export-fmus", folder], "DIR")),
+        positional_words.filter(lambda name: name not in EXAMPLES)
+        .map(lambda name: (["example-path", name], "example")),
+        positional_words.filter(lambda name: name not in ("run", "list", "show", "sweep", "export-ssp",
+                                                          "export-fmus", "fmu-path", "example-path",
+                                                          "plot", "build"))
         .map(lambda name: ([name], "cosim")),
     )
 

@@ -26,7 +26,8 @@ from typing import Iterable, Mapping
 
 from .system import Component, System, model_description
 
-_SETTING = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.]*)=(.*)")
+#: COMPONENT.PARAMETER=VALUE, as --set takes it
+SETTING_PATTERN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.]*)=(.*)")
 _BOOLEANS = {"true": True, "1": True, "false": False, "0": False}
 
 
@@ -117,7 +118,7 @@ def checked(texts: Iterable[str], fmus: Mapping[str, Iterable[Path]]) -> tuple[S
     and range of every one that has it. Raises SettingError naming what is wrong."""
     settings: dict[str, Setting] = {}
     for text in texts:
-        match = _SETTING.fullmatch(text.strip())
+        match = SETTING_PATTERN.fullmatch(text.strip())
         if not match:
             raise SettingError(f"--set {text!r} is not COMPONENT.PARAMETER=VALUE (for example "
                                f"plant.m1=3)")
