@@ -207,3 +207,15 @@ def test_cosim_build_source_from_the_installed_wheel_builds_a_fresh_tree(wheel_v
     assert f"set COSIM_FMU_DIR={tree / 'fmus'}" in built.stdout
     path = _run(wheel_venv / "cosim", "fmu-path", "ShapedPIDLoop", cwd=tmp_path, COSIM_FMU_DIR=str(tree / "fmus"))
     assert path.returncode == 0 and Path(path.stdout.strip()) == tree / "fmus" / "ShapedPIDLoop.fmu"
+
+
+def test_the_documents_name_files_that_exist(fmu_dir):
+    # a renamed source file leaves its old name in the prose (issue 20: fmi2_python.c, a test
+    # file); patterns such as models/<model>.c or tests/test_fault_campaign_*.py are not names
+    import re
+
+    path = re.compile(r"(?<![\w/.])((?:fmi_export|tests|tools|models|bench|examples|docs|pysrc|fmus)/[\w./-]*\w)(?![<*{\w])")
+    documents = [ROOT / "README.md", ROOT / "pyproject.toml", ROOT / "MANIFEST.in", *sorted((ROOT / "docs").glob("*.md"))]
+    missing = [(document.name, match.group(1)) for document in documents
+               for match in path.finditer(document.read_text()) if not (ROOT / match.group(1)).exists()]
+    assert missing == []

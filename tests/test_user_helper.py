@@ -128,3 +128,21 @@ def test_a_missing_fmu_of_your_own_in_a_component_is_named_without_a_build_hint(
         simulate(System({"mine": Component(mine)}, []), 0.01)
     with pytest.raises(WiringError, match=r"does not exist; the FMUs in .*: ContourLoop, ContourReference"):
         simulate(System({"ref": Component(fmu("NoSuchReference"))}, []), 0.01)
+
+
+def test_the_readme_failure_message_is_what_the_example_gives_at_its_limit(fmu_dir, tmp_path, monkeypatch):
+    # README: "A failing check reads: ..." -- the example of that section, with the limit it quotes
+    section = README.read_text().split("## Co-simulation tests for your FMUs", 1)[1]
+    quoted = re.search(r"`AssertionError: (circle contour error = ([0-9.]+) mm, not below the limit "
+                       r"([0-9.]+) mm \(([0-9]+) % over\))`", section)
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1).replace("0.010,", f"{quoted.group(3)},")
+    (tmp_path / "MyController.fmu").write_bytes((fmu_dir / "CrossCoupledController.fmu").read_bytes())
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(AssertionError) as failed:
+        exec(compile(code, "test_my_controller.py", "exec"), {"__name__": "__main__"})
+    ours = re.fullmatch(r"circle contour error = ([0-9.]+) mm, not below the limit ([0-9.]+) mm \(([0-9]+) % over\)",
+                        str(failed.value))
+    assert ours, str(failed.value)
+    # its four printed digits, to a stated tolerance: the last may differ on another machine
+    assert float(ours.group(1)) == pytest.approx(float(quoted.group(2)), rel=2e-4)
+    assert ours.group(2) == quoted.group(3) and abs(int(ours.group(3)) - int(quoted.group(4))) <= 1
