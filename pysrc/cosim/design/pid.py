@@ -651,14 +651,16 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
                     title: str = "", xlim=None, ylim=None, points: Sequence[tuple[str, complex]] = ()):
     """Draw the upper half of the root loci of curves (python-control's root_locus_map) to path (PNG).
 
-    Open-loop poles are crosses, zeros circles, closed-loop poles at the marked gains filled
-    dots; circles: radii of dashed quarter circles (eq. 19); points: labelled points (P_C1 ...).
+    Open-loop poles are crosses, zeros circles, closed-loop poles at the marked gains rings drawn
+    over everything (a pole that is also a labelled point stays visible) and listed in the legend
+    when they fall outside the axes; circles: radii of dashed quarter circles (eq. 19); points:
+    labelled points (P_C1 ...).
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(figsize=(7, 6))
+    figure, axes = plt.subplots(figsize=(7, 7.5))
     for index, curve in enumerate(curves):
         color = f"C{index}"
         numerator, denominator = _loop_polynomials(curve.plant, curve.zero)
@@ -675,7 +677,13 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
                   mfc="none", ms=8)
         for gain in curve.marked_gains:
             poles = closed_loop_poles(curve.plant, curve.zero, gain)
-            axes.plot(poles.real, poles.imag, "o", color=color, ms=5)
+            axes.plot(poles.real, poles.imag, "o", color=color, mfc="none", ms=11, mew=1.6, zorder=5)
+            off = [pole for pole in poles if pole.imag >= 0 and not _inside(pole, xlim, ylim)]
+            if off:
+                axes.plot([], [], "o", color=color, mfc="none", ms=11, mew=1.6, ls="none",
+                          label="closed-loop pole" + ("s" if len(off) > 1 else "") + " off the axes: "
+                          + ", ".join(f"{pole.real:.3g}" + (f"{pole.imag:+.3g}i" if pole.imag else "")
+                                      for pole in off))
     for radius in circles:
         phi = np.linspace(np.pi / 2, np.pi, 200)
         axes.plot(radius * np.cos(phi), radius * np.sin(phi), "k--", lw=0.8)
@@ -688,7 +696,7 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
     # what the markers are, once for all curves
     for marker, fill, size, text in (("x", "k", 9, "open-loop poles"),
                                      ("o", "none", 8, "open-loop zeros"),
-                                     ("o", "k", 5, "closed-loop poles at the gains in the label")):
+                                     ("o", "none", 11, "closed-loop poles at the gains in the label")):
         axes.plot([], [], marker, color="k", mfc=fill, ms=size, ls="none", label=text)
     if circles:
         axes.plot([], [], "k--", lw=0.8, label="|s| = " + ", ".join(f"{r:.3g}" for r in circles)
@@ -700,10 +708,17 @@ def plot_root_locus(curves: Sequence[LocusCurve], path, *, circles: Sequence[flo
     axes.set_ylim(ylim if ylim is not None else (0.0, None))
     axes.set_title(title)
     axes.grid(True, lw=0.3)
-    axes.legend(loc="best", fontsize=8)
+    # below the axes: inside, the legend covered a branch of the locus
+    axes.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8)
     figure.tight_layout()
     figure.savefig(Path(path), dpi=120)
     plt.close(figure)
+
+
+def _inside(point: complex, xlim, ylim) -> bool:
+    """Whether point lies within the axes' limits (None: unlimited on that axis)."""
+    return all(limits is None or limits[0] <= value <= limits[1]
+               for value, limits in ((point.real, xlim), (point.imag, ylim)))
 
 
 def figure_6(path) -> None:

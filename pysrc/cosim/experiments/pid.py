@@ -329,8 +329,9 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
     thin = slice(None, None, CSV_EVERY)
     time = nominal.time[thin]
 
-    fig, axis = plt.subplots(figsize=(7, 4))
-    _shade_band(axis, BENCHMARK_REFERENCE["omega_0"])
+    fig, axis = plt.subplots(figsize=(9, 4))
+    omega_0 = BENCHMARK_REFERENCE["omega_0"]
+    _shade_band(axis, omega_0, f"band w / w_0 = {BAND[0] / omega_0:g}-{BAND[1] / omega_0:g}")
     reference = np.max(spectra.bang_bang_target)
     for magnitude, label, style in ((spectra.shaped_target, "shaped", "b"),
                                     (spectra.bang_bang_target, "bang-bang", "k:")):
@@ -338,22 +339,28 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
         axis.plot(spectra.omega / BENCHMARK_REFERENCE["omega_0"], decibels, style, label=label)
     axis.set(xlabel="dimensionless frequency w / w_0", ylabel="|F(jw)| / max |F_bang-bang(jw)| [dB]",
              title="Fig. 5: spectrum of the shaped force profile", ylim=(-100, 5))
-    axis.legend()
+    _legend_outside(axis)
     _save(fig, out_dir, "fig5_shaped_spectrum.png", written)
 
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    # the lower panel is the time after the move alone: on the whole run's axis it was empty for
+    # the 50 s of the move
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5))
     top.plot(time, nominal.r[thin], "k--", lw=1.0, label="reference r")
     top.plot(time, nominal.x1[thin], "b", lw=1.0, label="x1")
     top.plot(time, nominal.x2[thin], "r", lw=1.0, label="x2")
-    top.set(ylabel="position [m]", title="Fig. 12: closed loop, shaped input with feedforward")
+    top.axvline(nominal.move_time, color="k", lw=0.6, ls=":",
+                label=f"end of the move, T_f = {nominal.move_time:.1f} s")
+    top.set(xlabel="time [s]", ylabel="position [m]",
+            title="Fig. 12: closed loop, shaped input with feedforward")
     after = time >= nominal.move_time
     for position, label, style in ((nominal.x1, "x1 - x_f", "b"), (nominal.x2, "x2 - x_f", "r")):
-        bottom.plot(time[after], 1e3 * (position[thin][after] - TRAVEL_M), style, lw=1.0, label=label)
-    bottom.axvline(nominal.move_time, color="k", lw=0.6)
-    bottom.set(xlabel="time [s]", ylabel="after the move [mm]")
+        bottom.plot(time[after] - nominal.move_time, 1e3 * (position[thin][after] - TRAVEL_M), style, lw=1.0,
+                    label=label)
+    bottom.set(xlabel="time after the move, t - T_f [s]", ylabel="position - x_f [mm]",
+               title="after the move: the residual vibration")
     for axis in (top, bottom):
         axis.grid(True, alpha=0.3)
-        axis.legend(loc="best")
+        axis.legend(loc="upper left", fontsize=8)
     _save(fig, out_dir, "fig12_position_response.png", written)
 
     fig, axis = plt.subplots(figsize=(8, 4))
@@ -367,15 +374,15 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
     axis.legend()
     _save(fig, out_dir, "fig13_control_input.png", written)
 
-    fig, axis = plt.subplots(figsize=(7, 4))
-    _shade_band(axis, 1.0)
+    fig, axis = plt.subplots(figsize=(9, 4))
+    _shade_band(axis, 1.0, f"band {BAND[0]:g}-{BAND[1]:g} rad/s")
     for magnitude, label, style in ((spectra.shaped_target, "u_target (shaped)", "k--"),
                                     (spectra.shaped_real, "u_real (shaped)", "b"),
                                     (spectra.bang_bang_real, "u_real (bang-bang)", "r:")):
         axis.semilogy(spectra.omega, np.maximum(magnitude, 1e-9), style, label=label)
     axis.set(xlabel="frequency [rad/s]", ylabel="|U(jw)| [N s]", ylim=(1e-6, None),
              title="Fig. 14: spectra of the control inputs")
-    axis.legend()
+    _legend_outside(axis)
     _save(fig, out_dir, "fig14_control_spectrum.png", written)
 
     fig, axes = plt.subplots(len(SPRINGS), 1, figsize=(8, 7), sharex=True)
@@ -385,7 +392,8 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
             window = move_.after()
             axis.plot(move_.time[window][thin] - move_.move_time,
                       1e3 * (move_.x2[window][thin] - TRAVEL_M), style, label=label)
-        axis.set(ylabel="x2 - x_f [mm]", title=f"{case}: k = {factor:g}")
+        spring = "nominal spring" if factor == 1 else f"spring {100 * (factor - 1):+.0f} %"
+        axis.set(ylabel="x2 - x_f [mm]", title=f"{spring}: k = {factor:g} N/m")
         axis.grid(True, alpha=0.3)
         axis.legend(loc="upper right")
     axes[-1].set_xlabel("time after the move [s]")
@@ -393,9 +401,15 @@ def _figures(out_dir: Path, shaped: dict[str, Move], bang_bang: dict[str, Move],
     return written
 
 
-def _shade_band(axis, scale: float) -> None:
-    axis.axvspan(BAND[0] / scale, BAND[1] / scale, color="0.85", label="band 0.9-1.1 rad/s")
+def _shade_band(axis, scale: float, label: str) -> None:
+    """The eq. 19 band shaded, on an axis of frequency / scale (label: in that axis' unit)."""
+    axis.axvspan(BAND[0] / scale, BAND[1] / scale, color="0.85", label=label)
     axis.grid(True, alpha=0.3)
+
+
+def _legend_outside(axis) -> None:
+    """The legend right of the axes: inside, it covered the curves of the spectra's upper half."""
+    axis.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
 
 
 def _save(fig, out_dir: Path, name: str, written: list[str]) -> None:
