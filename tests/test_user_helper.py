@@ -146,3 +146,24 @@ def test_the_readme_failure_message_is_what_the_example_gives_at_its_limit(fmu_d
     # its four printed digits, to a stated tolerance: the last may differ on another machine
     assert float(ours.group(1)) == pytest.approx(float(quoted.group(2)), rel=2e-4)
     assert ours.group(2) == quoted.group(3) and abs(int(ours.group(3)) - int(quoted.group(4))) <= 1
+
+
+def test_the_readme_co_simulation_in_python_runs_as_written(fmu_dir, tmp_path, monkeypatch):
+    section = README.read_text().split("## Co-simulation in Python", 1)[1].split("\n## ", 1)[0]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    names = {}
+    exec(compile(code, "README", "exec"), names)
+    assert names["result"].time[-1] == pytest.approx(20.0) and (tmp_path / "rc.csv").is_file()
+    # the swap it shows, as one expression, and the refusal it quotes
+    words = " ".join(section.split())
+    swap = re.search(r"\*\*Swapping the controller\*\* is one entry: `(system\.replace\(.*?\))`, or", words).group(1)
+    swapped = eval(swap, {**names, "fmu": fmu})
+    assert Path(swapped.components["ctrl"].fmu).stem == "LQController"
+    assert ("plant.v2", "ctrl.v2") in swapped.connections
+    quoted = re.search(r"`WiringError: (CrossCoupledController\.fmu cannot replace ctrl .*?) \.\.\.", words).group(1)
+    from cosim.system import Component, WiringError
+
+    with pytest.raises(WiringError) as refused:
+        names["system"].replace("ctrl", Component(fmu("CrossCoupledController")))
+    assert str(refused.value).startswith(quoted)
