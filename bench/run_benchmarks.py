@@ -24,6 +24,11 @@ Rows, each against its target:
      the layer's state check only: what a master stepping in Python pays at the least) and our
      master's stepping time per fmi2 call over paper 000's loop of native FMUs (its stepping
      loop is C, ``cosim._stepping``), with its own share
+  9. the main job, ``cosim run all`` (fresh processes, one after the other): in parallel
+     processes (its default) over the sum of its co-simulations' time, against the same ratio of
+     the experiments run one after the other in one process (``--jobs 1``, what ``cosim run all``
+     did before): at most 3/8 of it; with the bound the machine's cores allow (the longest
+     experiment, or all of them spread over the cores, whichever is longer)
 Times are the best of ``--repeat`` runs (the FMU and numpy loops run in turn, so both see the same
 load; 3x as many for the short runs of rows 7 and 8), except the sweeps and the tuning (one run
 each).
@@ -334,15 +339,57 @@ def memory(long_steps: int) -> list[tuple]:
              f"file ({recorded[long] / 2**20:.0f} MB on disk)")]
 
 
+def _main_job(folder: Path, *options: str) -> dict:
+    """One ``cosim run all --timing`` in a fresh process: its wall time, its co-simulations'
+    summed time and each experiment's time, as it prints them."""
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "all", "--out", str(folder), "--timing",
+                           *options], capture_output=True, text=True, env={**os.environ, "MPLBACKEND": "Agg"})
+    wall = time.perf_counter() - started
+    if done.returncode != 0:
+        raise RuntimeError(f"cosim run all {' '.join(options)} failed: {done.stderr[-2000:]}")
+    lines = done.stdout.splitlines()
+    [experiments] = [line for line in lines if line.startswith("experiments: ")]
+    [summed] = [line for line in lines if " co-simulations took " in line]
+    seconds = {name: float(value) for name, value, _ in
+               (part.split() for part in experiments[len("experiments: "):].split(" (")[0].split(", "))}
+    return {"wall": wall, "simulations": float(summed.split(" co-simulations took ")[1].split()[0]),
+            "experiments": seconds}
+
+
+def main_job() -> list[tuple]:
+    cores = len(os.sched_getaffinity(0))
+    with tempfile.TemporaryDirectory(prefix="bench_run_all_") as directory:
+        alone = _main_job(Path(directory) / "one", "--jobs", "1")
+        parallel = _main_job(Path(directory) / "parallel")
+    base = alone["wall"] / alone["simulations"]
+    ratio = parallel["wall"] / alone["simulations"]
+    each = alone["experiments"]
+    bound = max(max(each.values()), sum(each.values()) / cores)
+    return [("`cosim run all` / the sum of its co-simulations' time", ratio,
+             f"<= 3/8 of one process's {base:.2f}", ratio <= 0.375 * base,
+             f"{parallel['wall']:.1f} s in parallel processes (default), {alone['wall']:.1f} s in one "
+             f"(--jobs 1); its {alone['simulations']:.1f} s of co-simulations measured in that one"),
+            ("`cosim run all`, parallel / one process", parallel["wall"] / alone["wall"], "<= 0.375",
+             parallel["wall"] <= 0.375 * alone["wall"],
+             f"on {cores} cores at best {bound / alone['wall']:.2f}: the experiments alone took "
+             + ", ".join(f"{name} {seconds:.1f} s" for name, seconds in each.items())
+             + f"; the longest, or their sum over {cores} cores, is {bound:.1f} s")]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="best of N for the timed runs")
     parser.add_argument("--sweep-samples", type=int, default=200)
     parser.add_argument("--memory-steps", type=int, default=1_000_000)
+    parser.add_argument("--only", choices=("main-job",), help="run only these rows")
     args = parser.parse_args()
     load_before = os.getloadavg()
-    rows = single_fmu(args.repeat) + paper_loops(args.repeat) + sweeps(args.sweep_samples)
-    rows += tuning() + memory(args.memory_steps) + native_flavour(args.repeat)
+    if args.only == "main-job":
+        rows = main_job()
+    else:
+        rows = single_fmu(args.repeat) + paper_loops(args.repeat) + sweeps(args.sweep_samples)
+        rows += tuning() + memory(args.memory_steps) + native_flavour(args.repeat) + main_job()
     load_after = os.getloadavg()
     print(f"servo-fmu benchmarks, {time.strftime('%Y-%m-%d %H:%M')}, {machine()}")
     print(f"load average (1, 5, 15 min) before: {', '.join(f'{x:.2f}' for x in load_before)}; "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -437,3 +438,19 @@ def test_stopping_cosim_run_is_one_line_and_the_shell_status(fmu_dir, tmp_path, 
     word = "terminated" if how == "sigterm" else "interrupted"
     assert err.count("\n") == 1 and err.startswith(f"cosim run: {word}; finished: none; not finished: "), err
     assert list(temporary.iterdir()) == []  # every unpacked FMU removed
+
+
+@pytest.mark.slow
+def test_run_all_in_parallel_processes_gives_the_reports_of_one_process(fmu_dir, tmp_path):
+    runs = {jobs: cosim("--flavour", "native", "run", "all", "--jobs", jobs, "--timing", "--out", str(tmp_path / jobs),
+                        cwd=tmp_path, env_dir=fmu_dir) for jobs in ("1", "3")}
+    for jobs, run in runs.items():
+        assert run.returncode == 0, run.stderr
+        headings = [line for line in run.stdout.splitlines() if line.startswith("== ")]
+        assert headings == ["== rc ==", "== pid ==", "== ccc =="]
+        assert re.search(r"^experiments: rc [0-9.]+ s, pid [0-9.]+ s, ccc [0-9.]+ s ", run.stdout, re.M)
+        assert re.search(rf"^[0-9]+ co-simulations took [0-9.]+ s .* in {jobs} process", run.stdout, re.M)
+    for name in ("rc", "pid", "ccc"):
+        one, parallel = (json.loads((tmp_path / jobs / name / "metrics.json").read_text()) for jobs in ("1", "3"))
+        assert one["rows"] == parallel["rows"] and one["summary"] == parallel["summary"]
+        assert [r["metric"] for r in one["run"]["rows"]] == [r["metric"] for r in parallel["run"]["rows"]]

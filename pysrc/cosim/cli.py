@@ -319,9 +319,11 @@ def run_command(experiment: str, out: str, controller: str | None, timing: bool,
         from . import master
 
         print("\n".join(master.timing_table(timings)))
-        print(f"{sum(t.count for t in tallies)} co-simulations took {sum(t.seconds for t in tallies):.2f} s "
-              f"(instantiation to free, summed); the run took {time.perf_counter() - started:.2f} s "
-              f"in {jobs} process{'es' if jobs > 1 else ''}")
+        print("experiments: " + ", ".join(f"{name} {seconds:.2f} s" for name, (_, seconds) in tallies.items())
+              + " (each from its start to its report, in its process)")
+        print(f"{sum(t.count for t, _ in tallies.values())} co-simulations took "
+              f"{sum(t.seconds for t, _ in tallies.values()):.2f} s (instantiation to free, summed); the "
+              f"run took {time.perf_counter() - started:.2f} s in {jobs} process{'es' if jobs > 1 else ''}")
     return status
 
 
@@ -338,18 +340,20 @@ def _stopped(finished: list[str], names: list[str]) -> str:
 
 
 def _run_here(names, folders, controller, timing):
-    """The experiments one after the other in this process: (status, timing logs, tallies)."""
+    """The experiments one after the other in this process: (status, timing logs, experiment ->
+    (its co-simulations' tally, its wall time in s))."""
     from . import master, run_settings
     from .master import SimulationError
     from .system import WiringError
 
     timings = master.log_timing() if timing else []
-    finished, tallies = [], []
+    finished, tallies = [], {}
     try:
         for name in names:
+            started = time.perf_counter()
             run_experiment(name, folders[name], controller)
             finished.append(name)
-            tallies.append(run_settings.tally())
+            tallies[name] = (run_settings.tally(), time.perf_counter() - started)
     except KeyboardInterrupt:
         print(f"cosim run: {_stopped(finished, names)}", file=sys.stderr)
         return INTERRUPTED, timings, tallies
@@ -379,10 +383,11 @@ def _child(name, folder, controller, timing, writer, scratch) -> None:
 
     printed = io.StringIO()
     timings = master.log_timing() if timing else []
+    started = time.perf_counter()
     try:
         with contextlib.redirect_stdout(printed):
             run_experiment(name, folder, controller)
-        writer.send(("done", printed.getvalue(), timings, run_settings.tally()))
+        writer.send(("done", printed.getvalue(), timings, (run_settings.tally(), time.perf_counter() - started)))
     except (SimulationError, WiringError, OSError) as error:
         if _SIGNALS.requested:
             raise SystemExit(128 + signal.SIGTERM) from None
@@ -391,7 +396,7 @@ def _child(name, folder, controller, timing, writer, scratch) -> None:
 
 def _run_in_processes(names, folders, controller, timing, jobs):
     """The experiments in up to ``jobs`` forked processes at once, longest first; their tables
-    printed in the order of ``names``: (status, timing logs, tallies)."""
+    printed in the order of ``names``: (status, timing logs, experiment -> (tally, wall time))."""
     import multiprocessing
     from multiprocessing.connection import wait
 
@@ -434,7 +439,7 @@ def _run_in_processes(names, folders, controller, timing, jobs):
         finished = [name for name in names if name in results and results[name][0] == "done"]
         _stop_children([process for _, process in running.values()])
         print(f"cosim run: {_stopped(finished, names)}", file=sys.stderr)
-        return (INTERRUPTED if isinstance(stop, KeyboardInterrupt) else stop.code), [], []
+        return (INTERRUPTED if isinstance(stop, KeyboardInterrupt) else stop.code), [], {}
     finally:
         _stop_children([process for _, process in running.values()])
         shutil.rmtree(scratch, ignore_errors=True)
@@ -442,7 +447,7 @@ def _run_in_processes(names, folders, controller, timing, jobs):
     for failure in failures:
         print(f"cosim run: {failure}", file=sys.stderr)
     timings = [entry for name in names if results[name][0] == "done" for entry in results[name][2]]
-    tallies = [results[name][3] for name in names if results[name][0] == "done"]
+    tallies = {name: results[name][3] for name in names if results[name][0] == "done"}
     return (1 if failures else 0), timings, tallies
 
 
