@@ -36,12 +36,13 @@ def run(system: System | str | Path, stop_time: float, start_time: float = 0.0) 
 
 def replace_fmu(system: System, name: str, fmu: str | Path, **parameters) -> System:
     """The system with component ``name`` run by the FMU file ``fmu`` instead, with these
-    parameter values over its start values; the connections stay, so the FMU needs the same
-    input and output names as the one it replaces, and it keeps the replaced one's rate."""
+    parameter values over its start values, keeping the replaced one's rate. It is wired by its
+    variables' names from what the loop offers that place (``System.replace``): a controller of
+    the same loop needs no connections; one with inputs the loop cannot feed is a WiringError
+    listing them."""
     path = Path(fmu)
     if not path.is_file():
-        # said here, naming the user's own file: the master's message for a missing FMU is
-        # about the package's FMUs
+        # said here, with the path it was looked for at, as a FileNotFoundError a test expects
         raise FileNotFoundError(f"replace_fmu: the FMU file {fmu} does not exist "
                                 f"(looked at {path.resolve()})")
     rate = system.components[name].rate if name in system.components else 1
