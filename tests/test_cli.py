@@ -442,8 +442,12 @@ def test_stopping_cosim_run_is_one_line_and_the_shell_status(fmu_dir, tmp_path, 
 
 @pytest.mark.slow
 def test_run_all_in_parallel_processes_gives_the_reports_of_one_process(fmu_dir, tmp_path):
+    # the parallel run also checks a --set of a start value no experiment changes (x1_start = 0),
+    # so its probe of the FMU runs before the experiments' processes start, and nothing of the
+    # paper's may change
     runs = {jobs: cosim("--flavour", "native", "run", "all", "--jobs", jobs, "--timing", "--out", str(tmp_path / jobs),
-                        cwd=tmp_path, env_dir=fmu_dir) for jobs in ("1", "3")}
+                        *extra, cwd=tmp_path, env_dir=fmu_dir)
+            for jobs, extra in (("1", ()), ("3", ("--set", "plant.x1_start=0")))}
     for jobs, run in runs.items():
         assert run.returncode == 0, run.stderr
         headings = [line for line in run.stdout.splitlines() if line.startswith("== ")]
@@ -453,4 +457,5 @@ def test_run_all_in_parallel_processes_gives_the_reports_of_one_process(fmu_dir,
     for name in ("rc", "pid", "ccc"):
         one, parallel = (json.loads((tmp_path / jobs / name / "metrics.json").read_text()) for jobs in ("1", "3"))
         assert one["rows"] == parallel["rows"] and one["summary"] == parallel["summary"]
-        assert [r["metric"] for r in one["run"]["rows"]] == [r["metric"] for r in parallel["run"]["rows"]]
+        added = ["run.set.plant.x1_start"] if name in ("rc", "pid") else []
+        assert [r["metric"] for r in one["run"]["rows"]] + added == [r["metric"] for r in parallel["run"]["rows"]]

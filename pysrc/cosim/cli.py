@@ -207,7 +207,6 @@ def _checked_settings(texts: list[str], names: list[str], controller: str | None
     """The --set values, checked against the FMUs of the experiments ``names`` (each setting must
     fit at least one of them) and then by the FMUs themselves; raises BadInput."""
     from . import run_settings
-    from .master import SimulationError, simulate
 
     fmus: dict[str, list[Path]] = {}
     for name in names:
@@ -218,14 +217,55 @@ def _checked_settings(texts: list[str], names: list[str], controller: str | None
         settings = run_settings.checked(texts, fmus)
     except run_settings.SettingError as error:
         raise BadInput(str(error)) from None
-    for system in run_settings.probe_systems(settings, fmus):
+    refusal = _in_a_fork(lambda: _probe(run_settings.probe_systems(settings, fmus)))
+    if refusal:
+        raise BadInput(refusal)
+    return settings
+
+
+def _probe(systems) -> str | None:
+    """One step of each one-component System: the first refusal by its FMU, in words, or None."""
+    from .master import SimulationError, simulate
+
+    for system in systems:
         [(component, probed)] = system.components.items()
         try:
             simulate(system, stop_time=system.step)
         except SimulationError as error:
             values = ", ".join(f"{component}.{k}={v}" for k, v in probed.parameters.items())
-            raise BadInput(f"--set {values}: {probed.fmu.name} refuses it: {error}") from None
-    return settings
+            return f"--set {values}: {probed.fmu.name} refuses it: {error}"
+    return None
+
+
+def _in_a_fork(function):
+    """``function()`` in a forked process, its value sent back: the FMUs it runs are unpacked and
+    loaded there, so that the experiments' processes forked from this one later start with no
+    FMU state of it (they would unpack into one shared folder)."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    reader, writer = context.Pipe(duplex=False)
+    scratch = tempfile.mkdtemp(prefix="cosim_probe_")
+
+    def run():
+        tempfile.tempdir = scratch
+        writer.send(function())
+
+    process = context.Process(target=run, name="cosim probe")
+    try:
+        process.start()
+        writer.close()
+        try:
+            value = reader.recv()
+        except EOFError:
+            raise BadInput(f"the check of the --set values ended with status {process.exitcode}") from None
+        process.join()
+        return value
+    finally:
+        if process.is_alive():
+            process.terminate()
+            process.join()
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _setting_rows(experiment: str, controller: str | None) -> list:
