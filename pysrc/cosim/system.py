@@ -92,7 +92,11 @@ class System:
             raise WiringError(f"no component named {name!r}; components: {sorted(self.components)}")
         components = {**self.components, name: component}
         if connections is None:
-            connections = self._rewired(name, component)
+            try:
+                connections = self._rewired(name, component)
+            except ArchiveError:
+                # a file that is no FMU cannot be wired: simulate names it, as for any component
+                connections = self.connections
         return dataclass_replace(self, components=components, connections=connections)
 
     def _rewired(self, name: str, component: Component) -> list[tuple[str, str]]:
