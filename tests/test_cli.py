@@ -365,7 +365,8 @@ def test_set_changes_the_co_simulations_and_the_report_records_it(fmu_dir, tmp_p
 
 
 def test_the_components_set_checks_are_the_ones_the_experiments_simulate(fmu_dir):
-    from cosim.cli import EXPERIMENT_COMPONENTS, loop_systems
+    from cosim.cli import loop_systems
+    from cosim.run import EXPERIMENT_COMPONENTS
 
     seen: dict[str, dict[str, set]] = {}
     for name, build in loop_systems().items():

@@ -23,7 +23,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim import sweep
-from cosim.cli import EXPERIMENT_COMPONENTS, EXPERIMENTS, LOOPS, RC_CONTROLLERS
+from cosim.cli import EXPERIMENTS, LOOPS, RC_CONTROLLERS
+from cosim.run import EXPERIMENT_COMPONENTS
 from cosim.fmu_folder import available_examples
 from cosim.run_settings import SETTING_PATTERN
 from cosim.sweep import MAX_SAMPLES, MAX_SEED, SweepPlan, default_workers

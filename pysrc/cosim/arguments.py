@@ -37,6 +37,21 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def choose(what: str, value: str, allowed) -> None:
+    """Refuse ``value`` unless it is one of ``allowed``, naming them."""
+    if value not in allowed:
+        raise BadInput(f"unknown {what} {value!r}; choose one of: {', '.join(allowed)}")
+
+
+def require_fmus() -> None:
+    """Refuse to go on when cosim finds no FMUs, saying where it looked and what to do."""
+    from . import fmu_folder
+
+    message = fmu_folder.missing_fmus_message()
+    if message:
+        raise BadInput(message)
+
+
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
