@@ -138,9 +138,10 @@ def checked(texts: Iterable[str], fmus: Mapping[str, Iterable[Path]]) -> tuple[S
                             if v.causality == "parameter"})
             raise SettingError(f"{option}: {component} ({', '.join(Path(p).stem for p in fmus[component])}) "
                                f"has no parameter {parameter!r}; its parameters: {', '.join(names)}")
-        value = [_typed(raw, variable, option) for _, variable in found][0]
         if f"{component}.{parameter}" in settings:
             raise SettingError(f"{option} is given twice")
+        # typed and range-checked against every FMU of the component that has the parameter
+        value = [_typed(raw, variable, option) for _, variable in found][0]
         variable = found[0][1]
         settings[f"{component}.{parameter}"] = Setting(component, parameter, value, variable.unit or "",
                                                        str(variable.start))
