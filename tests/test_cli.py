@@ -448,7 +448,7 @@ def test_run_all_in_parallel_processes_gives_the_reports_of_one_process(fmu_dir,
     # paper's may change
     runs = {jobs: cosim("--flavour", "native", "run", "all", "--jobs", jobs, "--timing", "--out", str(tmp_path / jobs),
                         *extra, cwd=tmp_path, env_dir=fmu_dir)
-            for jobs, extra in (("1", ()), ("3", ("--set", "plant.x1_start=0")))}
+            for jobs, extra in (("1", ()), ("2", ("--set", "plant.x1_start=0")))}
     for jobs, run in runs.items():
         assert run.returncode == 0, run.stderr
         headings = [line for line in run.stdout.splitlines() if line.startswith("== ")]
@@ -456,7 +456,7 @@ def test_run_all_in_parallel_processes_gives_the_reports_of_one_process(fmu_dir,
         assert re.search(r"^experiments: rc [0-9.]+ s, pid [0-9.]+ s, ccc [0-9.]+ s ", run.stdout, re.M)
         assert re.search(rf"^[0-9]+ co-simulations took [0-9.]+ s .* in {jobs} process", run.stdout, re.M)
     for name in ("rc", "pid", "ccc"):
-        one, parallel = (json.loads((tmp_path / jobs / name / "metrics.json").read_text()) for jobs in ("1", "3"))
+        one, parallel = (json.loads((tmp_path / jobs / name / "metrics.json").read_text()) for jobs in ("1", "2"))
         assert one["rows"] == parallel["rows"] and one["summary"] == parallel["summary"]
         added = ["run.set.plant.x1_start"] if name in ("rc", "pid") else []
         assert [r["metric"] for r in one["run"]["rows"]] + added == [r["metric"] for r in parallel["run"]["rows"]]

@@ -331,8 +331,8 @@ def parser() -> OneLineParser:
                      help="fix a parameter in every co-simulation of the run, e.g. plant.m1=3 "
                           "(repeatable; checked against the FMU's declared range first)")
     run.add_argument("--jobs", type=integer_in(1, 64),
-                     help=f"processes running experiments at once for `all` (default: one per "
-                          f"experiment, at most one more than the cores: {default_jobs()} here)")
+                     help=f"processes running experiments at once for `all`, longest first (default: "
+                          f"one per core, at most one per experiment: {default_jobs()} here)")
     run.add_argument("--timing", action="store_true",
                      help="print the time spent in each FMU instance's get, set and doStep calls, "
                           "and in the co-simulations")

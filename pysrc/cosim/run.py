@@ -270,9 +270,10 @@ def run_command(experiment: str, out: str, controller: str | None, timing: bool,
 
 
 def default_jobs() -> int:
-    """Processes for ``cosim run all``: one per experiment, at most one more than the cores this
-    process may use (three on two cores: while the short ones end, the long one runs on)."""
-    return min(len(EXPERIMENTS), len(os.sched_getaffinity(0)) + 1)
+    """Processes for ``cosim run all``: one per core this process may use, at most one per
+    experiment. On two cores the longest (ccc) has one to itself while the other runs pid, then
+    rc; a third process would share the cores until rc ends and leave one idle at the end."""
+    return min(len(EXPERIMENTS), len(os.sched_getaffinity(0)))
 
 
 def _stopped(finished: list[str], names: list[str]) -> str:
