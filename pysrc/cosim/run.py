@@ -218,10 +218,11 @@ def _folders(experiment: str, out: str) -> dict[str, Path]:
     if experiment != "all":
         folders = {experiment: top}
     else:
-        folders = {name: output_folder(str(top / name), option=f"--out {out}: the folder {name}/")
+        folders = {name: output_folder(str(top / name), option=f"--out {out}, its folder")
                    for name in EXPERIMENTS}
-    for name, folder in folders.items():
+    for folder in folders.values():  # all checked before any is locked
         writable_outputs(folder)
+    for folder in folders.values():
         _HELD_FOLDERS.append(claim_folder(folder))
     return folders
 
